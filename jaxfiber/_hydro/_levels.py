@@ -20,7 +20,6 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import lineax as lx
 from jaxtyping import Array, Float
 
@@ -64,6 +63,29 @@ class RigidBodyResult(eqx.Module):
     bead_stresslets: Float[Array, "n 3 3"]
 
 
+class LinearResponse(eqx.Module):
+    r"""Bead motion as an affine function of the generalized bead forces $f = [F; T]$ (6N, field-major).
+
+    $[U - u^\infty; \Omega - \Omega^\infty] = u_E + M_{eff} f$ and bead stresslets (5-vectors, the fluid's
+    sign convention $S$, so $S^H = -S$) $s = s_0 - X f$. Used by the fiber dynamics, where constraint forces
+    are added to $f$ before the velocities are formed.
+    """
+
+    m_eff: Float[Array, "6n 6n"]
+    u_strain: Float[Array, " 6n"]
+    s_const: Float[Array, " 5n"] | None
+    s_map: Float[Array, "5n 6n"] | None
+
+    def velocities(self, f):
+        return self.u_strain + self.m_eff @ f
+
+    def stresslets(self, f, n, einstein):
+        """Hydrodynamic bead stresslets `(N, 3, 3)`; `einstein` is used when the level has no S unknowns."""
+        if self.s_const is None:
+            return einstein
+        return -from_five((self.s_const - self.s_map @ f).reshape(n, 5))
+
+
 def checked_cholesky(m, what: str):
     """Lower Cholesky factor of SPD `m`; an error (not a silent NaN) if `m` is not positive definite."""
     chol = jnp.linalg.cholesky(m)
@@ -72,8 +94,17 @@ def checked_cholesky(m, what: str):
     )
 
 
-def _cho_solve(chol, b):
-    return jsl.cho_solve((chol, True), b)
+def cho_solve(chol, b):
+    """Solve $L L^T z = b$ for a lower Cholesky factor $L$ (`b` a vector or a matrix of columns).
+
+    Two triangular solves; measured ~100× faster on CPU than `jax.scipy.linalg.cho_solve` for many right-hand
+    sides at these sizes (jax 0.10).
+    """
+    vec = b.ndim == 1
+    bb = b[:, None] if vec else b
+    y = jax.lax.linalg.triangular_solve(chol, bb, left_side=True, lower=True)
+    z = jax.lax.linalg.triangular_solve(chol, y, left_side=True, lower=True, transpose_a=True)
+    return z[:, 0] if vec else z
 
 
 def sym0(a):
@@ -122,7 +153,7 @@ def _rigid_body(x, flow, force, torque, solve_m, with_strain_rows: bool):
     sol_k, sol_u = sol[:, :6], sol[:, 6]
     friction = k.T @ sol_k
     rhs = jnp.concatenate([force, torque]) - k.T @ sol_u
-    w = _cho_solve(checked_cholesky(friction, "Rigid-body friction matrix"), rhs)
+    w = cho_solve(checked_cholesky(friction, "Rigid-body friction matrix"), rhs)
     f = sol_k @ w + sol_u
     bead_f = -f[: 3 * n].reshape(n, 3)
     bead_t = -f[3 * n : 6 * n].reshape(n, 3)
@@ -163,6 +194,14 @@ class AbstractHydrodynamics(eqx.Module):
     def rigid_body(self, x, flow: LinearFlow, bead_radius, viscosity, force, torque) -> RigidBodyResult:
         """Rigid assembly carrying total force `force` and torque `torque` (about the bead mean)."""
 
+    @abc.abstractmethod
+    def linear_response(self, x, flow: LinearFlow, bead_radius, viscosity) -> LinearResponse:
+        """Dense effective mobility with the stresslets eliminated (for constrained fiber dynamics)."""
+
+    def bead_stresslets_without_unknowns(self, flow: LinearFlow, n, bead_radius, viscosity, dtype):
+        """Stresslets of levels that have no stresslet unknowns (Einstein at free drain, zero at FT)."""
+        return jnp.zeros((n, 3, 3), dtype)
+
 
 class FreeDrain(AbstractHydrodynamics):
     """Stokes drag per bead, no hydrodynamic interactions; Einstein stresslet per bead."""
@@ -185,6 +224,15 @@ class FreeDrain(AbstractHydrodynamics):
         u = flow.velocity(x) + forces / (6 * jnp.pi * viscosity * bead_radius)
         w = flow.angular_velocity + torques / (8 * jnp.pi * viscosity * bead_radius**3)
         return MobilityResult(u, w, _einstein(flow, x.shape[0], bead_radius, viscosity))
+
+    def linear_response(self, x, flow, bead_radius, viscosity):
+        n = x.shape[0]
+        return LinearResponse(
+            jnp.diag(self._diag(n, bead_radius, viscosity, x.dtype)), jnp.zeros(6 * n, x.dtype), None, None
+        )
+
+    def bead_stresslets_without_unknowns(self, flow, n, bead_radius, viscosity, dtype):
+        return _einstein(flow, n, bead_radius, viscosity).astype(dtype)
 
     def rigid_body(self, x, flow, bead_radius, viscosity, force, torque):
         diag = self._diag(x.shape[0], bead_radius, viscosity, x.dtype)
@@ -217,7 +265,7 @@ class _Interacting(AbstractHydrodynamics):
             one = lambda b: _cg_solve(mv, b, example, self.rtol, self.atol, self.max_steps)
             return lambda bs: jax.vmap(one, in_axes=1, out_axes=1)(bs)
         chol = checked_cholesky(self.matrix(x, bead_radius, viscosity), f"{self.name} mobility")
-        return lambda bs: _cho_solve(chol, bs)
+        return lambda bs: cho_solve(chol, bs)
 
     def rigid_body(self, x, flow, bead_radius, viscosity, force, torque):
         solve_m = self._solve_m(x, bead_radius, viscosity)
@@ -252,6 +300,10 @@ class ForceTorque(_Interacting):
         t = generalized_forces[3 * n :].reshape(n, 3)
         u, w = ft_apply_all(x, f, t, bead_radius, viscosity, self.chunk_size)
         return jnp.concatenate([u.reshape(-1), w.reshape(-1)])
+
+    def linear_response(self, x, flow, bead_radius, viscosity):
+        n = x.shape[0]
+        return LinearResponse(self.matrix(x, bead_radius, viscosity), jnp.zeros(6 * n, x.dtype), None, None)
 
     def solve(self, x, forces, torques, flow, bead_radius, viscosity):
         n = x.shape[0]
@@ -312,12 +364,25 @@ class ForceTorqueStresslet(_Interacting):
             k = 6 * n
             ft = jnp.concatenate([forces.reshape(-1), torques.reshape(-1)])
             chol = checked_cholesky(m[k:, k:], "FTS stresslet block M_ss")
-            s = _cho_solve(chol, -e_inf - m[k:, :k] @ ft)
+            s = cho_solve(chol, -e_inf - m[k:, :k] @ ft)
             uw = m[:k, :k] @ ft + m[:k, k:] @ s
             u, w = uw[: 3 * n].reshape(n, 3), uw[3 * n :].reshape(n, 3)
         return MobilityResult(
             u + flow.velocity(x), w + flow.angular_velocity, -from_five(s.reshape(n, 5))
         )
+
+
+    def linear_response(self, x, flow, bead_radius, viscosity):
+        n = x.shape[0]
+        k = 6 * n
+        m = self.matrix(x, bead_radius, viscosity)
+        chol = checked_cholesky(m[k:, k:], "FTS stresslet block M_ss")
+        e_inf = jnp.tile(to_five(flow.strain_rate), n)
+        rhs = cho_solve(chol, jnp.concatenate([m[k:, :k], e_inf[:, None]], axis=1))
+        s_map, s_e = rhs[:, :k], rhs[:, k]
+        m_eff = m[:k, :k] - m[:k, k:] @ s_map
+        m_eff = 0.5 * (m_eff + m_eff.T)
+        return LinearResponse(m_eff, -m[:k, k:] @ s_e, -s_e, s_map)
 
 
 LEVELS: dict[str, type[AbstractHydrodynamics]] = {

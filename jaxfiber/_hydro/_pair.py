@@ -2,8 +2,9 @@ r"""Pair blocks of the grand mobility between two equal beads: as dense matrices
 
 Conventions (physics.md §2.1): $d = x_\alpha - x_\beta$ points from the source bead β to the target bead α;
 generalized forces are those the beads exert on the fluid. A pair with $d = 0$ (a bead with itself, or two coincident
-beads) gives exactly the self block, so self and pair terms need no separate code. The dense forms are written with the
-index (tensor) expressions; the mat-vec forms with the vector expressions; the tests check that both agree.
+beads) gives exactly the self block, so self and pair terms need no separate code. The dense forms contract the tensor
+expressions with the basis once per pair; the mat-vec forms apply the vector expressions to the bead's stresslet
+tensor; the tests check both against each other and against an independent NumPy reference.
 """
 
 from __future__ import annotations
@@ -54,63 +55,31 @@ def ft_block(d, bead_radius, viscosity):
 
 
 def fts_block(d, bead_radius, viscosity):
-    """Dense 11×11 grand-mobility pair block; rows (U, Ω, −E), columns (F, T, S), E and S in the 5-basis."""
+    r"""Dense 11×11 grand-mobility pair block; rows (U, Ω, −E), columns (F, T, S), E and S in the 5-basis.
+
+    With $a_m = \hat r\cdot Y_m\cdot\hat r$ and $b_m = Y_m\cdot\hat r$ the index forms of physics.md §2.4
+    contract to small products: $Y_m:T_0:Y_n = \tfrac32 a_m a_n$, $Y_m:T_1:Y_n = 2 b_m\cdot b_n - 2a_m a_n$,
+    $Y_m:T_2:Y_n = \delta_{mn} + \tfrac12 a_m a_n - 2 b_m\cdot b_n$.
+    """
     dtype = d.dtype
     e, rho = _geometry(d, bead_radius)
     s = pair_scalars(rho)
     c1, c2, c3 = _prefactors(bead_radius, viscosity)
-    eye = jnp.eye(3, dtype=dtype)
-    ee = jnp.outer(e, e)
-    eps = _levi_civita(dtype)
     Y = basis(dtype)
     ft = ft_block(d, bead_radius, viscosity)
-    eee = jnp.einsum("i,j,k->ijk", e, e, e)
-    # U_i ← S_jk
-    g_u = c2 * (s.xg * eee + 2 * s.yg * (jnp.einsum("ij,k->ijk", eye, e) - eee))
-    us = jnp.einsum("ijk,mjk->im", g_u, Y)
-    # Ω_i ← S_jl : Ω = −2 y^h (S·e) × e
-    h_o = -2 * c3 * s.yh * jnp.einsum("ijk,k,l->ijl", eps, e, e)
-    os = jnp.einsum("ijl,mjl->im", h_o, Y)
-    # (−E)_jk ← F_i
-    g_e = -c2 * (
-        (s.xg - 2 * s.yg) * jnp.einsum("i,jk->jki", e, ee - eye / 3)
-        + s.yg
-        * (
-            jnp.einsum("ji,k->jki", eye, e)
-            + jnp.einsum("j,ki->jki", e, eye)
-            - (2.0 / 3.0) * jnp.einsum("i,jk->jki", e, eye)
-        )
+    b = Y @ e  # (5, 3): b_m = Y_m · e
+    a = b @ e  # (5,):  a_m = e · Y_m · e
+    aa = jnp.outer(a, a)
+    bb = b @ b.T
+    us = c2 * ((s.xg - 2 * s.yg) * jnp.outer(e, a) + 2 * s.yg * b.T)  # U_i ← s_m
+    os = -2 * c3 * s.yh * jnp.cross(b, e).T  # Ω_i ← s_m
+    ef = -c2 * ((s.xg - 2 * s.yg) * jnp.outer(a, e) + 2 * s.yg * b)  # (−E)_m ← F_i
+    et = -2 * c3 * s.yh * jnp.cross(b, e)  # (−E)_m ← T_i
+    es = c3 * (
+        1.5 * s.xm * aa
+        + s.ym * (2 * bb - 2 * aa)
+        + s.zm * (jnp.eye(5, dtype=dtype) + 0.5 * aa - 2 * bb)
     )
-    ef = jnp.einsum("mjk,jki->mi", Y, g_e)
-    # (−E)_jl ← T_i : −y^h [(e×T) e + e (e×T)], (e×T)_j = eps_jai e_a T_i
-    ex = jnp.einsum("jai,a->ji", eps, e)
-    h_e = -c3 * s.yh * (jnp.einsum("ji,l->jli", ex, e) + jnp.einsum("j,li->jli", e, ex))
-    et = jnp.einsum("mjl,jli->mi", Y, h_e)
-    # (−E)_ij ← S_kl : x^m T0 + y^m T1 + z^m T2
-    p = ee - eye / 3
-    t0 = 1.5 * jnp.einsum("ij,kl->ijkl", p, p)
-    d_ = eye
-    t1 = 0.5 * (
-        jnp.einsum("jl,i,k->ijkl", d_, e, e)
-        + jnp.einsum("ik,j,l->ijkl", d_, e, e)
-        + jnp.einsum("jk,i,l->ijkl", d_, e, e)
-        + jnp.einsum("il,j,k->ijkl", d_, e, e)
-        - 4 * jnp.einsum("i,j,k,l->ijkl", e, e, e, e)
-    )
-    t2 = 0.5 * (
-        jnp.einsum("ik,jl->ijkl", d_, d_)
-        + jnp.einsum("jk,il->ijkl", d_, d_)
-        - jnp.einsum("ij,kl->ijkl", d_, d_)
-        + jnp.einsum("kl,i,j->ijkl", d_, e, e)
-        + jnp.einsum("ij,k,l->ijkl", d_, e, e)
-        - jnp.einsum("jl,i,k->ijkl", d_, e, e)
-        - jnp.einsum("ik,j,l->ijkl", d_, e, e)
-        - jnp.einsum("jk,i,l->ijkl", d_, e, e)
-        - jnp.einsum("il,j,k->ijkl", d_, e, e)
-        + jnp.einsum("i,j,k,l->ijkl", e, e, e, e)
-    )
-    t = c3 * (s.xm * t0 + s.ym * t1 + s.zm * t2)
-    es = jnp.einsum("mij,ijkl,nkl->mn", Y, t, Y)
     return jnp.block([[ft, jnp.concatenate([us, os], axis=0)], [ef, et, es]])
 
 

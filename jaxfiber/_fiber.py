@@ -1,0 +1,329 @@
+r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
+
+**Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
+body to lab frame. Energy terms (`Stretching`, `Bending`, `Torsion`, `ExcludedVolume`, `BodyForce`) give bead forces
+$F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
+lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
+
+**Non-slip between neighbours** (`NonSlip`): an exact holonomic constraint. Each bond $b$ has a mid-frame
+$q^{mid}_b = q_b \otimes (q_b^{-1} q_{b+1})^{1/2}$, half way between its two beads; the bond direction seen from the
+mid-frame is fixed at its rest value $d_b$: $g_b = (t_{1}\cdot\hat r_b, t_{2}\cdot\hat r_b) = 0$ with
+$t_{1,2} = R(q^{mid}_b) e'_{1,2}$, $e'_{1,2} \perp d_b$. Its rate form is $J u = 0$: the bond turns with its
+mid-frame, i.e. with the mean angular velocity $(\omega_b + \omega_{b+1})/2$ of its beads to first order in their
+relative rotation (physics.md §1.3); axial stretching is left to $k_s$ and relative spin about the bond to $k_t$.
+It is enforced with Lagrange multipliers in the mobility solve: $f = f^{el} + J^T\lambda$,
+$\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + \kappa g)$, with a weak drift correction of rate $\kappa$
+(`relaxation_rate`, 1/time) that only acts on integration error ($g = 0$ is kept exactly in continuous time).
+
+**Rigid fiber** (`RigidFiber`): 6 degrees of freedom (centre, orientation); its motion is the rigid-body response of
+the hydrodynamics level.
+
+Which effects exist is the structure of the tree: an absent term is absent from the compiled program.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._energy import AbstractEnergy
+from ._flow import LinearFlow, quiescent
+from ._hydro import AbstractHydrodynamics
+from ._hydro._levels import checked_cholesky, cho_solve
+from ._rotation import conjugate, from_matrix, from_rotation_vector, multiply, normalize, rotate
+
+
+class FiberState(eqx.Module):
+    """Flexible-fiber state: `positions` (N, 3) length, `orientations` (N, 4) unit quaternions (w, x, y, z)."""
+
+    positions: Float[Array, "n 3"]
+    orientations: Float[Array, "n 4"]
+
+
+class RigidState(eqx.Module):
+    """Rigid-fiber state: `center` (3,) length, `orientation` (4,) unit quaternion (body → lab)."""
+
+    center: Float[Array, " 3"]
+    orientation: Float[Array, " 4"]
+
+
+def _sqrt_quaternion(q):
+    """Half rotation of unit quaternions (w ≥ 0 taken): normalize(q + 1)."""
+    q = q * jnp.where(q[..., :1] < 0, -1, 1).astype(q.dtype)
+    return normalize(q + jnp.asarray([1, 0, 0, 0], dtype=q.dtype))
+
+
+def mid_frames(orientations):
+    """Mid-frame quaternions `(N-1, 4)` of each bond, half way between its two beads."""
+    rel = multiply(conjugate(orientations[:-1]), orientations[1:])
+    return multiply(orientations[:-1], _sqrt_quaternion(rel))
+
+
+class NonSlip(eqx.Module):
+    """Exact non-slip constraint between neighbours (see module docstring).
+
+    Attributes:
+        tangents: `(N-1, 2, 3)` body-frame (mid-frame) unit vectors perpendicular to each rest bond direction.
+        relaxation_rate: drift-correction rate $\\kappa$, 1/time.
+    """
+
+    tangents: Float[Array, "b 2 3"]
+    relaxation_rate: Array = eqx.field(converter=jnp.asarray)
+
+    def residual(self, positions, orientations):
+        """Constraint values $g$ `(2(N-1),)`, dimensionless."""
+        r = positions[1:] - positions[:-1]
+        rhat = r / jnp.linalg.norm(r, axis=-1, keepdims=True)
+        mids = mid_frames(normalize(orientations))
+        t = rotate(mids[:, None, :], self.tangents.astype(positions.dtype))
+        return jnp.einsum("bki,bi->bk", t, rhat).reshape(-1)
+
+    def jacobian(self, positions, orientations):
+        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N)."""
+        n = positions.shape[0]
+        zeros = jnp.zeros_like(positions)
+
+        def g(x, phi):
+            return self.residual(x, multiply(from_rotation_vector(phi), orientations))
+
+        jx, jphi = jax.jacfwd(g, argnums=(0, 1))(positions, zeros)
+        return jnp.concatenate([jx.reshape(-1, 3 * n), jphi.reshape(-1, 3 * n)], axis=1)
+
+
+def generalized_forces(energy_fn, positions, orientations):
+    """Forces `(N, 3)` and torques `(N, 3)` of an energy `U(x, q)`: $-\\partial U/\\partial x$, $-\\partial U/\\partial\\phi$."""
+
+    def u(x, phi):
+        return energy_fn(x, multiply(from_rotation_vector(phi), orientations))
+
+    gx, gphi = jax.grad(u, argnums=(0, 1))(positions, jnp.zeros_like(positions))
+    return -gx, -gphi
+
+
+class BeadDynamics(eqx.Module):
+    """Everything the flexible model computes at one state (bead-level diagnostics, all `(N, 3)` unless noted).
+
+    `forces`/`torques`: dict term name → non-hydrodynamic force/torque on each bead (incl. `"non_slip"`);
+    `velocities`, `angular_velocities`: absolute; `hydrodynamic_forces`/`hydrodynamic_torques`: fluid on bead
+    ($-$ the sum of all others); `stresslets` `(N, 3, 3)`: hydrodynamic bead stresslets.
+    """
+
+    velocities: Array
+    angular_velocities: Array
+    forces: dict
+    torques: dict
+    hydrodynamic_forces: Array
+    hydrodynamic_torques: Array
+    stresslets: Array
+
+
+class FlexibleFiber(eqx.Module):
+    """PSM bead chain in Stokes flow.
+
+    Attributes:
+        energies: tuple of energy terms (only those the scene switches on).
+        hydrodynamics: `FreeDrain()`, `ForceTorque()` or `ForceTorqueStresslet()`.
+        bead_radius: $a$, length. viscosity: $\\eta$, force·time/length².
+        flow: imposed `LinearFlow`, or `None` for quiescent fluid.
+        non_slip: `NonSlip` constraint, or `None` (beads then turn freely).
+    """
+
+    energies: tuple[AbstractEnergy, ...]
+    hydrodynamics: AbstractHydrodynamics
+    bead_radius: Array = eqx.field(converter=jnp.asarray)
+    viscosity: Array = eqx.field(converter=jnp.asarray)
+    flow: LinearFlow | None = None
+    non_slip: NonSlip | None = None
+
+    def __check_init__(self):
+        names = [e.name for e in self.energies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Each energy term may appear once, got {names}.")
+
+    def energy(self, state: FiberState):
+        """Total energy (force·length)."""
+        x, q = state.positions, normalize(state.orientations)
+        return sum((e(x, q) for e in self.energies), start=jnp.zeros((), x.dtype))
+
+    def _flow(self, dtype):
+        return self.flow if self.flow is not None else quiescent(dtype)
+
+    def dynamics(self, state: FiberState) -> BeadDynamics:
+        """Forces by term, constraint forces and the resulting bead motion at `state`."""
+        x, q = state.positions, normalize(state.orientations)
+        n = x.shape[0]
+        dtype = x.dtype
+        a = self.bead_radius.astype(dtype)
+        eta = self.viscosity.astype(dtype)
+        forces, torques = {}, {}
+        for term in self.energies:
+            forces[term.name], torques[term.name] = generalized_forces(term, x, q)
+        f_total = sum(forces.values(), start=jnp.zeros_like(x))
+        t_total = sum(torques.values(), start=jnp.zeros_like(x))
+        f = jnp.concatenate([f_total.reshape(-1), t_total.reshape(-1)])
+        flow = self._flow(dtype)
+        response = self.hydrodynamics.linear_response(x, flow, a, eta)
+        u = response.velocities(f)
+        if self.flow is not None:
+            u = u + jnp.concatenate(
+                [self.flow.velocity(x).reshape(-1), jnp.tile(self.flow.angular_velocity, n)]
+            )
+        if self.non_slip is not None:
+            jac = self.non_slip.jacobian(x, q)
+            g = self.non_slip.residual(x, q)
+            a_mat = jac @ response.m_eff @ jac.T
+            chol = checked_cholesky(a_mat, "Non-slip constraint matrix J M Jᵀ")
+            rate = self.non_slip.relaxation_rate.astype(dtype)
+            lam = -cho_solve(chol, jac @ u + rate * g)
+            fc = jac.T @ lam
+            u = u + response.m_eff @ fc
+            f = f + fc
+            forces["non_slip"] = fc[: 3 * n].reshape(n, 3)
+            torques["non_slip"] = fc[3 * n :].reshape(n, 3)
+        einstein = self.hydrodynamics.bead_stresslets_without_unknowns(flow, n, a, eta, dtype)
+        stresslets = response.stresslets(f, n, einstein)
+        return BeadDynamics(
+            velocities=u[: 3 * n].reshape(n, 3),
+            angular_velocities=u[3 * n :].reshape(n, 3),
+            forces=forces,
+            torques=torques,
+            hydrodynamic_forces=-f[: 3 * n].reshape(n, 3),
+            hydrodynamic_torques=-f[3 * n :].reshape(n, 3),
+            stresslets=stresslets,
+        )
+
+    def vector_field(self, t, state: FiberState) -> FiberState:
+        """$d(x, q)/dt$: bead velocities and $\\dot q = \\tfrac12(0,\\omega)\\otimes q$."""
+        d = self.dynamics(state)
+        omega = jnp.concatenate([jnp.zeros_like(d.angular_velocities[:, :1]), d.angular_velocities], -1)
+        return FiberState(d.velocities, 0.5 * multiply(omega, state.orientations))
+
+
+class RigidFiber(eqx.Module):
+    """Rigid fiber: beads at fixed body-frame offsets from the centre, moved by the rigid-body response.
+
+    Attributes:
+        body_positions: `(N, 3)` bead offsets in the body frame (mean zero), length.
+        hydrodynamics, bead_radius, viscosity, flow: as `FlexibleFiber`.
+        body_force: force on each bead `(3,)` (force), or `None`.
+    """
+
+    body_positions: Float[Array, "n 3"]
+    hydrodynamics: AbstractHydrodynamics
+    bead_radius: Array = eqx.field(converter=jnp.asarray)
+    viscosity: Array = eqx.field(converter=jnp.asarray)
+    flow: LinearFlow | None = None
+    body_force: Array | None = None
+
+    def bead_positions(self, state: RigidState):
+        return state.center + rotate(normalize(state.orientation), self.body_positions)
+
+    def response(self, state: RigidState):
+        x = self.bead_positions(state)
+        dtype = x.dtype
+        flow = self.flow if self.flow is not None else quiescent(dtype)
+        n = x.shape[0]
+        if self.body_force is not None:
+            g = self.body_force.astype(dtype)
+            force = n * g
+            torque = jnp.cross(jnp.sum(x - jnp.mean(x, 0), 0), g)
+        else:
+            force = torque = jnp.zeros(3, dtype)
+        return self.hydrodynamics.rigid_body(
+            x, flow, self.bead_radius.astype(dtype), self.viscosity.astype(dtype), force, torque
+        )
+
+    def vector_field(self, t, state: RigidState) -> RigidState:
+        r = self.response(state)
+        omega = jnp.concatenate([jnp.zeros_like(r.angular_velocity[:1]), r.angular_velocity])
+        return RigidState(r.velocity, 0.5 * multiply(omega, state.orientation))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Shapes and rest data (host side, NumPy): build positions and frames, then the model's rest parameters.
+
+
+def _frame_along(direction):
+    """A rotation matrix whose third column is `direction` (unit)."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    helper = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = helper - d * (helper @ d)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    return np.stack([e1, e2, d], axis=1)
+
+
+def frames_along_bonds(positions):
+    """Bead frames (N, 4) with body axis 3 along the chain tangent, parallel-transported bond to bond.
+
+    Bead $i < N$ has axis 3 along bond $i$; the last bead takes the frame of the last bond.
+    """
+    x = np.asarray(positions, float)
+    n = x.shape[0]
+    if n == 1:
+        return np.array([[1.0, 0, 0, 0]])
+    t = x[1:] - x[:-1]
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    mats = [_frame_along(t[0])]
+    for b in range(1, n - 1):
+        prev = mats[-1]
+        axis = np.cross(t[b - 1], t[b])
+        s, c = np.linalg.norm(axis), float(t[b - 1] @ t[b])
+        if s < 1e-14:
+            rot = np.eye(3)
+        else:
+            k = axis / s
+            kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            rot = np.eye(3) + s * kx + (1 - c) * kx @ kx
+        mats.append(rot @ prev)
+    mats.append(mats[-1])
+    return np.stack([from_matrix(m) for m in mats])
+
+
+def straight_positions(n_beads, bond_length, direction=(1.0, 0.0, 0.0), center=(0.0, 0.0, 0.0)):
+    """`(N, 3)` positions of a straight chain with centre-to-centre spacing `bond_length`."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    s = (np.arange(n_beads) - (n_beads - 1) / 2) * bond_length
+    return np.asarray(center, float) + s[:, None] * d
+
+
+def helix_positions(n_beads, bond_length, radius, pitch):
+    """`(N, 3)` positions on a helix about z (radius, pitch: length per turn), consecutive beads `bond_length` apart."""
+    # arc length per turn of the helix and the angle step that gives the requested chord length
+    from scipy.optimize import brentq
+
+    def chord(dphi):
+        return np.sqrt((2 * radius * np.sin(dphi / 2)) ** 2 + (pitch * dphi / (2 * np.pi)) ** 2) - bond_length
+
+    dphi = brentq(chord, 1e-9, np.pi)
+    phi = dphi * (np.arange(n_beads) - (n_beads - 1) / 2)
+    return np.stack([radius * np.cos(phi), radius * np.sin(phi), pitch * phi / (2 * np.pi)], axis=1)
+
+
+def rest_rotations(orientations):
+    """Rest relative rotations `(N-1, 4)` of each bond, $q_b^{-1} q_{b+1}$, from rest frames."""
+    q = np.asarray(orientations, float)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return np.asarray(multiply(conjugate(jnp.asarray(q[:-1])), jnp.asarray(q[1:])))
+
+
+def non_slip_tangents(positions, orientations):
+    """Mid-frame tangents `(N-1, 2, 3)` perpendicular to each rest bond direction."""
+    x = np.asarray(positions, float)
+    q = jnp.asarray(np.asarray(orientations, float))
+    mids = np.asarray(mid_frames(normalize(q)))
+    r = x[1:] - x[:-1]
+    rhat = r / np.linalg.norm(r, axis=1, keepdims=True)
+    out = []
+    for b in range(len(r)):
+        rot = np.asarray(rotate(jnp.asarray(mids[b]), jnp.eye(3)))  # columns? rows: rotated basis vectors
+        m = rot.T  # matrix R with R @ v_body = v_lab
+        d_body = m.T @ rhat[b]
+        e = _frame_along(d_body)
+        out.append(np.stack([e[:, 0], e[:, 1]]))
+    return np.stack(out)
