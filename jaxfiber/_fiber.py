@@ -32,7 +32,7 @@ from jaxtyping import Array, Float
 from ._energy import AbstractEnergy
 from ._flow import LinearFlow, quiescent
 from ._hydro import AbstractHydrodynamics
-from ._hydro._levels import checked_cholesky, cho_solve
+from ._hydro._levels import spd_solve
 from ._rotation import conjugate, from_matrix, from_rotation_vector, multiply, normalize, rotate
 
 
@@ -73,24 +73,45 @@ class NonSlip(eqx.Module):
     tangents: Float[Array, "b 2 3"]
     relaxation_rate: Array = eqx.field(converter=jnp.asarray)
 
+    def _bond_residual(self, x0, x1, q0, q1, tangents):
+        """$g_b$ `(2,)` of one bond from its two beads."""
+        r = x1 - x0
+        rhat = r / jnp.linalg.norm(r)
+        rel = multiply(conjugate(q0), q1)
+        mid = multiply(q0, _sqrt_quaternion(rel))
+        return rotate(mid, tangents) @ rhat
+
     def residual(self, positions, orientations):
         """Constraint values $g$ `(2(N-1),)`, dimensionless."""
-        r = positions[1:] - positions[:-1]
-        rhat = r / jnp.linalg.norm(r, axis=-1, keepdims=True)
-        mids = mid_frames(normalize(orientations))
-        t = rotate(mids[:, None, :], self.tangents.astype(positions.dtype))
-        return jnp.einsum("bki,bi->bk", t, rhat).reshape(-1)
+        q = normalize(orientations)
+        t = self.tangents.astype(positions.dtype)
+        g = jax.vmap(self._bond_residual)(positions[:-1], positions[1:], q[:-1], q[1:], t)
+        return g.reshape(-1)
 
     def jacobian(self, positions, orientations):
-        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N)."""
+        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N).
+
+        Each bond's 2×12 block is the forward derivative of $g_b$ along its two beads' translations and
+        infinitesimal rotations, scattered into place (O(N) derivative work).
+        """
         n = positions.shape[0]
-        zeros = jnp.zeros_like(positions)
+        q = normalize(orientations)
+        t = self.tangents.astype(positions.dtype)
 
-        def g(x, phi):
-            return self.residual(x, multiply(from_rotation_vector(phi), orientations))
+        def local(x0, x1, q0, q1, tb):
+            def g(x0, x1, p0, p1):
+                rot = lambda p, qq: multiply(from_rotation_vector(p), qq)
+                return self._bond_residual(x0, x1, rot(p0, q0), rot(p1, q1), tb)
 
-        jx, jphi = jax.jacfwd(g, argnums=(0, 1))(positions, zeros)
-        return jnp.concatenate([jx.reshape(-1, 3 * n), jphi.reshape(-1, 3 * n)], axis=1)
+            zero = jnp.zeros_like(x0)
+            return jax.jacfwd(g, argnums=(0, 1, 2, 3))(x0, x1, zero, zero)
+
+        jx0, jx1, jp0, jp1 = jax.vmap(local)(positions[:-1], positions[1:], q[:-1], q[1:], t)
+        eye = jnp.eye(n, dtype=positions.dtype)
+        left, right = eye[:-1], eye[1:]  # (N-1, N) one-hot of each bond's beads
+        jx = jnp.einsum("bkc,bn->bknc", jx0, left) + jnp.einsum("bkc,bn->bknc", jx1, right)
+        jp = jnp.einsum("bkc,bn->bknc", jp0, left) + jnp.einsum("bkc,bn->bknc", jp1, right)
+        return jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
 
 
 def generalized_forces(energy_fn, positions, orientations):
@@ -175,9 +196,8 @@ class FlexibleFiber(eqx.Module):
             jac = self.non_slip.jacobian(x, q)
             g = self.non_slip.residual(x, q)
             a_mat = jac @ response.m_eff @ jac.T
-            chol = checked_cholesky(a_mat, "Non-slip constraint matrix J M Jᵀ")
             rate = self.non_slip.relaxation_rate.astype(dtype)
-            lam = -cho_solve(chol, jac @ u + rate * g)
+            lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix J M Jᵀ")
             fc = jac.T @ lam
             u = u + response.m_eff @ fc
             f = f + fc
