@@ -37,7 +37,8 @@ class LinearFlow(eqx.Module):
             if not np.all(np.isfinite(Ln)):
                 raise ValueError(f"`velocity_gradient` must be finite, got {Ln.tolist()}.")
             scale = max(float(np.abs(Ln).max()), 1e-300)
-            if abs(np.trace(Ln)) > _TRACE_RTOL * scale * 3 + 1e-300:
+            rtol = max(_TRACE_RTOL, 30 * float(jnp.finfo(dtype).eps))  # round-off of the dtype
+            if abs(np.trace(Ln)) > rtol * scale * 3 + 1e-300:
                 raise ValueError(
                     f"`velocity_gradient` must be traceless (incompressible flow), got trace "
                     f"{np.trace(Ln):.6g} for {Ln.tolist()}; subtract trace/3 from the diagonal."

@@ -53,5 +53,7 @@ def check_positive_scalar(value, name: str, unit: str, dtype):
 
 def nearest(word: str, options: Iterable[str]) -> str:
     """' Did you mean X?' for a misspelt key, or an empty string."""
-    match = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    options = list(options)
+    swapped = [o for o in options if sorted(o) == sorted(word) and o != word]  # transposed letters
+    match = swapped or difflib.get_close_matches(word, options, n=1, cutoff=0.6)
     return f" Did you mean {match[0]!r}?" if match else ""
