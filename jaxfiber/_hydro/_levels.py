@@ -263,7 +263,14 @@ class FreeDrain(AbstractHydrodynamics):
         return _rigid_result(x, xc, w, flow, bf, bt, bs)
 
 
+def _cg_tolerance(value, dtype):
+    """A CG tolerance: the given one, or 1e-12 / ~50 ulp, whichever is larger, for the dtype."""
+    return value if value is not None else max(1e-12, 50 * float(jnp.finfo(dtype).eps))
+
+
 def _cg_solve(operator_fn, b, example, rtol, atol, max_steps):
+    rtol = _cg_tolerance(rtol, b.dtype)
+    atol = _cg_tolerance(atol, b.dtype)
     op = lx.FunctionLinearOperator(operator_fn, jax.eval_shape(lambda: example), lx.positive_semidefinite_tag)
     solver = lx.CG(rtol=rtol, atol=atol, max_steps=max_steps)
     return lx.linear_solve(op, b, solver, throw=True).value
@@ -274,8 +281,8 @@ class _Interacting(AbstractHydrodynamics):
 
     matrix_free: eqx.AbstractVar[bool]
     chunk_size: eqx.AbstractVar[int]
-    rtol: eqx.AbstractVar[float]
-    atol: eqx.AbstractVar[float]
+    rtol: eqx.AbstractVar[float | None]
+    atol: eqx.AbstractVar[float | None]
     max_steps: eqx.AbstractVar[int]
 
     def _solve_m(self, x, bead_radius, viscosity):
@@ -302,15 +309,16 @@ class ForceTorque(_Interacting):
     Attributes:
         matrix_free: use the O(N)-memory mat-vec (and CG for rigid-body solves) instead of dense matrices.
         chunk_size: target beads per batch in the mat-vec (memory ∝ chunk_size·N).
-        rtol, atol, max_steps: conjugate-gradient settings for matrix-free rigid-body solves.
+        rtol, atol, max_steps: conjugate-gradient settings for matrix-free solves (`None`: 1e-12 in float64,
+            ~6e-6 in float32).
     """
 
     name: ClassVar[str] = "ft"
     n_per_bead: ClassVar[int] = 6
     matrix_free: bool = eqx.field(static=True, default=False)
     chunk_size: int = eqx.field(static=True, default=128)
-    rtol: float = eqx.field(static=True, default=1e-12)
-    atol: float = eqx.field(static=True, default=1e-12)
+    rtol: float | None = eqx.field(static=True, default=None)
+    atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=10_000)
 
     def matrix(self, x, bead_radius, viscosity):
@@ -355,8 +363,8 @@ class ForceTorqueStresslet(_Interacting):
     n_per_bead: ClassVar[int] = 11
     matrix_free: bool = eqx.field(static=True, default=False)
     chunk_size: int = eqx.field(static=True, default=128)
-    rtol: float = eqx.field(static=True, default=1e-12)
-    atol: float = eqx.field(static=True, default=1e-12)
+    rtol: float | None = eqx.field(static=True, default=None)
+    atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=10_000)
 
     def matrix(self, x, bead_radius, viscosity):
