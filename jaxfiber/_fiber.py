@@ -170,7 +170,7 @@ class FlexibleFiber(eqx.Module):
         return sum((e(x, q) for e in self.energies), start=jnp.zeros((), x.dtype))
 
     def _flow(self, dtype):
-        return self.flow if self.flow is not None else quiescent(dtype)
+        return self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
 
     def dynamics(self, state: FiberState) -> BeadDynamics:
         """Forces by term, constraint forces and the resulting bead motion at `state`."""
@@ -189,15 +189,13 @@ class FlexibleFiber(eqx.Module):
         response = self.hydrodynamics.linear_response(x, flow, a, eta)
         u = response.velocities(f)
         if self.flow is not None:
-            u = u + jnp.concatenate(
-                [self.flow.velocity(x).reshape(-1), jnp.tile(self.flow.angular_velocity, n)]
-            )
+            u = u + jnp.concatenate([flow.velocity(x).reshape(-1), jnp.tile(flow.angular_velocity, n)])
         if self.non_slip is not None:
             jac = self.non_slip.jacobian(x, q)
             g = self.non_slip.residual(x, q)
             a_mat = jac @ response.m_eff @ jac.T
             rate = self.non_slip.relaxation_rate.astype(dtype)
-            lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix J M Jᵀ")
+            lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix", check=False)
             fc = jac.T @ lam
             u = u + response.m_eff @ fc
             f = f + fc
@@ -244,7 +242,7 @@ class RigidFiber(eqx.Module):
     def response(self, state: RigidState):
         x = self.bead_positions(state)
         dtype = x.dtype
-        flow = self.flow if self.flow is not None else quiescent(dtype)
+        flow = self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
         n = x.shape[0]
         if self.body_force is not None:
             g = self.body_force.astype(dtype)
@@ -252,9 +250,8 @@ class RigidFiber(eqx.Module):
             torque = jnp.cross(jnp.sum(x - jnp.mean(x, 0), 0), g)
         else:
             force = torque = jnp.zeros(3, dtype)
-        return self.hydrodynamics.rigid_body(
-            x, flow, self.bead_radius.astype(dtype), self.viscosity.astype(dtype), force, torque
-        )
+        a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
+        return self.hydrodynamics.rigid_body(x, flow, a, eta, force, torque, check=False)
 
     def vector_field(self, t, state: RigidState) -> RigidState:
         r = self.response(state)

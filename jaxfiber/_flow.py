@@ -45,6 +45,12 @@ class LinearFlow(eqx.Module):
                 )
         self.velocity_gradient = L
 
+    def astype(self, dtype) -> LinearFlow:
+        """The same flow with its velocity gradient in `dtype` (dtype follows the state)."""
+        if self.velocity_gradient.dtype == dtype:
+            return self
+        return LinearFlow(self.velocity_gradient.astype(dtype), dtype=dtype)
+
     @property
     def strain_rate(self) -> Float[Array, "3 3"]:
         """$E = (L + L^T)/2$, shape `(3, 3)`, 1/time."""

@@ -9,6 +9,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 from jaxtyping import Array
 
 SOLVERS = {
@@ -68,13 +69,20 @@ def _vector_field(t, y, model):
     return model.vector_field(t, y)
 
 
-def make_solver(name: str):
-    """Solver instance and 'adaptive' / 'fixed' for a name of `SOLVERS`."""
+def make_solver(name: str, rtol: float = 1e-6, atol: float = 1e-8):
+    """Solver instance and 'adaptive' / 'fixed' for a name of `SOLVERS`.
+
+    Implicit solvers use a full Newton iteration (Jacobian refreshed each iteration) at the step-size
+    controller's tolerances: on stiff fibers diffrax's default chord iteration kept failing and halved the step
+    (measured: 1639 steps, 882 rejected, vs 35 steps, 5 rejected, for k_s a²/k_b = 1e4 over 2 time units).
+    """
     from ._misc import nearest
 
     if name not in SOLVERS:
         raise ValueError(f"Unknown solver {name!r}; choose one of {sorted(SOLVERS)}.{nearest(name, SOLVERS)}")
     cls, kind = SOLVERS[name]
+    if issubclass(cls, dfx.AbstractImplicitSolver):
+        return cls(root_finder=optx.Newton(rtol=rtol, atol=atol)), kind
     return cls(), kind
 
 
@@ -145,7 +153,7 @@ def simulate(
         raise ValueError("`save_times` must be non-decreasing.")
     t0 = save_times[0] if t0 is None else jnp.asarray(t0, dtype=dtype)
     t1 = save_times[-1]
-    solver_obj, kind = make_solver(solver)
+    solver_obj, kind = make_solver(solver, rtol, atol)
     if kind == "fixed":
         if dt0 is None:
             raise ValueError(f"Fixed-step solver {solver!r} needs `dt0` (the constant step, time units).")

@@ -102,18 +102,16 @@ def _spd_solve_jvp(primals, tangents):
     return x, cho_solve(chol, db - da @ x)
 
 
-def spd_solve(a, b, what: str):
-    """Solve $A z = b$ for symmetric positive definite `a` (Cholesky); an error, not NaN, if it is not SPD."""
+def spd_solve(a, b, what: str, check: bool = True):
+    """Solve $A z = b$ for symmetric positive definite `a` (Cholesky); an error, not NaN, if it is not SPD.
+
+    `check=False` (inside time integration) lets a failure show as non-finite values instead, which the
+    integrator turns into a reported status while keeping the states computed before it.
+    """
     z = _spd_solve(a, b)
+    if not check:
+        return z
     return eqx.error_if(z, ~jnp.all(jnp.isfinite(z)), f"{what} is not positive definite (Cholesky failed).")
-
-
-def checked_cholesky(m, what: str):
-    """Lower Cholesky factor of SPD `m`; an error (not a silent NaN) if `m` is not positive definite."""
-    chol = jnp.linalg.cholesky(m)
-    return eqx.error_if(
-        chol, ~jnp.all(jnp.isfinite(chol)), f"{what} is not positive definite (Cholesky failed)."
-    )
 
 
 def cho_solve(chol, b):
@@ -154,7 +152,7 @@ def _einstein(flow: LinearFlow, n, bead_radius, viscosity):
     return jnp.broadcast_to((20.0 / 3.0) * jnp.pi * viscosity * bead_radius**3 * e, (n, 3, 3))
 
 
-def _rigid_body(x, flow, force, torque, solve_m, with_strain_rows: bool):
+def _rigid_body(x, flow, force, torque, solve_m, with_strain_rows: bool, check: bool = True):
     """Force–torque balance of a rigid bead assembly given `solve_m`: B ↦ M⁻¹B (columns)."""
     n = x.shape[0]
     dtype = x.dtype
@@ -175,7 +173,7 @@ def _rigid_body(x, flow, force, torque, solve_m, with_strain_rows: bool):
     sol_k, sol_u = sol[:, :6], sol[:, 6]
     friction = k.T @ sol_k
     rhs = jnp.concatenate([force, torque]) - k.T @ sol_u
-    w = spd_solve(friction, rhs, "Rigid-body friction matrix")
+    w = spd_solve(friction, rhs, "Rigid-body friction matrix", check)
     f = sol_k @ w + sol_u
     bead_f = -f[: 3 * n].reshape(n, 3)
     bead_t = -f[3 * n : 6 * n].reshape(n, 3)
@@ -213,12 +211,20 @@ class AbstractHydrodynamics(eqx.Module):
         """Bead velocities, angular velocities and stresslets for prescribed forces and torques."""
 
     @abc.abstractmethod
-    def rigid_body(self, x, flow: LinearFlow, bead_radius, viscosity, force, torque) -> RigidBodyResult:
-        """Rigid assembly carrying total force `force` and torque `torque` (about the bead mean)."""
+    def rigid_body(
+        self, x, flow: LinearFlow, bead_radius, viscosity, force, torque, check: bool = True
+    ) -> RigidBodyResult:
+        """Rigid assembly carrying total force `force` and torque `torque` (about the bead mean).
+
+        `check=False` returns non-finite values instead of raising when a factorisation fails.
+        """
 
     @abc.abstractmethod
     def linear_response(self, x, flow: LinearFlow, bead_radius, viscosity) -> LinearResponse:
-        """Dense effective mobility with the stresslets eliminated (for constrained fiber dynamics)."""
+        """Dense effective mobility with the stresslets eliminated (for constrained fiber dynamics).
+
+        Used inside time integration: a failed factorisation shows as non-finite values (a reported status).
+        """
 
     def bead_stresslets_without_unknowns(self, flow: LinearFlow, n, bead_radius, viscosity, dtype):
         """Stresslets of levels that have no stresslet unknowns (Einstein at free drain, zero at FT)."""
@@ -256,9 +262,10 @@ class FreeDrain(AbstractHydrodynamics):
     def bead_stresslets_without_unknowns(self, flow, n, bead_radius, viscosity, dtype):
         return _einstein(flow, n, bead_radius, viscosity).astype(dtype)
 
-    def rigid_body(self, x, flow, bead_radius, viscosity, force, torque):
+    def rigid_body(self, x, flow, bead_radius, viscosity, force, torque, check=True):
         diag = self._diag(x.shape[0], bead_radius, viscosity, x.dtype)
-        xc, w, bf, bt, _ = _rigid_body(x, flow, force, torque, lambda b: b / diag[:, None], False)
+        solve_m = lambda b: b / diag[:, None]
+        xc, w, bf, bt, _ = _rigid_body(x, flow, force, torque, solve_m, False, check)
         bs = _einstein(flow, x.shape[0], bead_radius, viscosity)
         return _rigid_result(x, xc, w, flow, bf, bt, bs)
 
@@ -268,12 +275,15 @@ def _cg_tolerance(value, dtype):
     return value if value is not None else max(1e-12, 50 * float(jnp.finfo(dtype).eps))
 
 
-def _cg_solve(operator_fn, b, example, rtol, atol, max_steps):
+def _cg_solve(operator_fn, b, example, rtol, atol, max_steps, throw=True):
     rtol = _cg_tolerance(rtol, b.dtype)
     atol = _cg_tolerance(atol, b.dtype)
     op = lx.FunctionLinearOperator(operator_fn, jax.eval_shape(lambda: example), lx.positive_semidefinite_tag)
     solver = lx.CG(rtol=rtol, atol=atol, max_steps=max_steps)
-    return lx.linear_solve(op, b, solver, throw=True).value
+    sol = lx.linear_solve(op, b, solver, throw=throw)
+    if throw:
+        return sol.value
+    return jnp.where(sol.result == lx.RESULTS.successful, sol.value, jnp.nan)
 
 
 class _Interacting(AbstractHydrodynamics):
@@ -285,21 +295,21 @@ class _Interacting(AbstractHydrodynamics):
     atol: eqx.AbstractVar[float | None]
     max_steps: eqx.AbstractVar[int]
 
-    def _solve_m(self, x, bead_radius, viscosity):
+    def _solve_m(self, x, bead_radius, viscosity, check=True):
         """B ↦ M⁻¹ B for a matrix of right-hand sides (Cholesky, or CG per column when matrix-free)."""
         if self.matrix_free:
             n = self.n_per_bead * x.shape[0]
             example = jnp.zeros(n, x.dtype)
             mv = lambda v: self.apply(x, v, bead_radius, viscosity)
-            one = lambda b: _cg_solve(mv, b, example, self.rtol, self.atol, self.max_steps)
+            one = lambda b: _cg_solve(mv, b, example, self.rtol, self.atol, self.max_steps, check)
             return lambda bs: jax.vmap(one, in_axes=1, out_axes=1)(bs)
         m = self.matrix(x, bead_radius, viscosity)
-        return lambda bs: spd_solve(m, bs, f"{self.name} mobility")
+        return lambda bs: spd_solve(m, bs, f"{self.name} mobility", check)
 
-    def rigid_body(self, x, flow, bead_radius, viscosity, force, torque):
-        solve_m = self._solve_m(x, bead_radius, viscosity)
+    def rigid_body(self, x, flow, bead_radius, viscosity, force, torque, check=True):
+        solve_m = self._solve_m(x, bead_radius, viscosity, check)
         strain = self.n_per_bead == 11
-        xc, w, bf, bt, bs = _rigid_body(x, flow, force, torque, solve_m, strain)
+        xc, w, bf, bt, bs = _rigid_body(x, flow, force, torque, solve_m, strain, check)
         return _rigid_result(x, xc, w, flow, bf, bt, bs)
 
 
@@ -406,7 +416,9 @@ class ForceTorqueStresslet(_Interacting):
         k = 6 * n
         m = self.matrix(x, bead_radius, viscosity)
         e_inf = jnp.tile(to_five(flow.strain_rate), n)
-        rhs = spd_solve(m[k:, k:], jnp.concatenate([m[k:, :k], e_inf[:, None]], axis=1), "FTS block M_ss")
+        rhs = spd_solve(
+            m[k:, k:], jnp.concatenate([m[k:, :k], e_inf[:, None]], axis=1), "FTS block M_ss", check=False
+        )
         s_map, s_e = rhs[:, :k], rhs[:, k]
         m_eff = m[:k, :k] - m[:k, k:] @ s_map
         m_eff = 0.5 * (m_eff + m_eff.T)
