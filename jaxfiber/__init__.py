@@ -6,6 +6,29 @@ The library never changes JAX's global configuration; enable float64 yourself wi
 
 import importlib.metadata
 
+from ._build import (
+    flexible_fiber as flexible_fiber,
+    psm_stiffness as psm_stiffness,
+    rigid_fiber as rigid_fiber,
+)
+from ._energy import (
+    AbstractEnergy as AbstractEnergy,
+    Bending as Bending,
+    BodyForce as BodyForce,
+    ExcludedVolume as ExcludedVolume,
+    Stretching as Stretching,
+    Torsion as Torsion,
+)
+from ._fiber import (
+    FiberState as FiberState,
+    FlexibleFiber as FlexibleFiber,
+    NonSlip as NonSlip,
+    RigidFiber as RigidFiber,
+    RigidState as RigidState,
+    frames_along_bonds as frames_along_bonds,
+    helix_positions as helix_positions,
+    straight_positions as straight_positions,
+)
 from ._flow import (
     LinearFlow as LinearFlow,
     planar_extension as planar_extension,
@@ -20,11 +43,23 @@ from ._hydro import (
     FreeDrain as FreeDrain,
     MobilityResult as MobilityResult,
     RigidBodyResult as RigidBodyResult,
-    fts_matrix as fts_matrix,
     ft_matrix as ft_matrix,
+    fts_matrix as fts_matrix,
     rigid_body_response as rigid_body_response,
     solve_mobility as solve_mobility,
 )
+from ._integrate import SOLVERS as SOLVERS, Solution as Solution, simulate as simulate
+from ._io import read_output as read_output
+from ._plot import plot_output as plot_output
+from ._run import RunResult as RunResult, run_scene as run_scene
+from ._scene import (
+    Scene as Scene,
+    build as build,
+    default_scene as default_scene,
+    load_scene as load_scene,
+    scene_from_dict as scene_from_dict,
+)
+from ._scene_keys import SCENE_KEYS as SCENE_KEYS
 
 try:
     __version__ = importlib.metadata.version("jaxfiber")

@@ -311,13 +311,20 @@ def straight_positions(n_beads, bond_length, direction=(1.0, 0.0, 0.0), center=(
 
 def helix_positions(n_beads, bond_length, radius, pitch):
     """`(N, 3)` positions on a helix about z (radius, pitch: length per turn), consecutive beads `bond_length` apart."""
-    # arc length per turn of the helix and the angle step that gives the requested chord length
-    from scipy.optimize import brentq
+    # the angle step that gives the requested chord length (chord grows monotonically on (0, π]): bisection
 
     def chord(dphi):
         return np.sqrt((2 * radius * np.sin(dphi / 2)) ** 2 + (pitch * dphi / (2 * np.pi)) ** 2) - bond_length
 
-    dphi = brentq(chord, 1e-9, np.pi)
+    lo, hi = 1e-12, np.pi
+    if chord(hi) < 0:
+        raise ValueError(
+            f"helix radius {radius} and pitch {pitch} are too small for bond length {bond_length}."
+        )
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if chord(mid) < 0 else (lo, mid)
+    dphi = 0.5 * (lo + hi)
     phi = dphi * (np.arange(n_beads) - (n_beads - 1) / 2)
     return np.stack([radius * np.cos(phi), radius * np.sin(phi), pitch * phi / (2 * np.pi)], axis=1)
 

@@ -1,0 +1,113 @@
+"""The `jaxfiber` command line: run scenes, plot outputs, show the scene schema.
+
+    jaxfiber run [SCENE] [-o OUT.h5] [--resume] [--force] [--quiet]
+    jaxfiber plot OUT.h5 [-o FIG.png]
+    jaxfiber scene --show-default | --keys | --list
+
+This entry point is the one place outside tests and notebooks that changes JAX's configuration: it
+enables float64, which simulations need (see the package docstring). Errors print one line and exit
+with status 2; a simulation that fails exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+EXIT_FAILED_RUN = 1
+EXIT_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxfiber", description="Bead-chain fibers in Stokes flow.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{run,plot,scene}")
+
+    run = sub.add_parser("run", help="simulate a scene and write an HDF5 trajectory")
+    run.add_argument(
+        "scene",
+        nargs="?",
+        help="scene TOML file or bundled scene name (default: the default scene)",
+    )
+    run.add_argument("-o", "--output", help="HDF5 output file (default: the scene's output.path)")
+    run.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run in the output file"
+    )
+    run.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+
+    plot = sub.add_parser("plot", help="plot snapshots and orientation of a trajectory file")
+    plot.add_argument("output", help="HDF5 trajectory file")
+    plot.add_argument("-o", "--png", help="PNG to write (default: the output path with .png)")
+
+    scene = sub.add_parser("scene", help="show the default scene or the table of scene keys")
+    what = scene.add_mutually_exclusive_group(required=True)
+    what.add_argument("--show-default", action="store_true", help="print the default scene as TOML")
+    what.add_argument(
+        "--keys", action="store_true", help="print every scene key with its unit and default"
+    )
+    what.add_argument("--list", action="store_true", help="list the bundled scenes")
+    return p
+
+
+def _run(args) -> int:
+    from ._run import run_scene
+    from ._scene import default_scene, load_scene
+
+    scene = load_scene(args.scene) if args.scene else default_scene()
+    result = run_scene(
+        scene, args.output, resume=args.resume, force=args.force, progress=not args.quiet
+    )
+    if not result.ok:
+        print(f"jaxfiber: run {result.status}", file=sys.stderr)
+        return EXIT_FAILED_RUN
+    return 0
+
+
+def _plot(args) -> int:
+    import os
+
+    from ._plot import plot_output
+
+    png = args.png or os.path.splitext(args.output)[0] + ".png"
+    plot_output(args.output, png)
+    print(f"wrote {png}")
+    return 0
+
+
+def _scene(args) -> int:
+    from ._scene import BUNDLED_SCENES, default_scene
+    from ._scene_keys import keys_table
+
+    if args.show_default:
+        print(default_scene().to_toml(), end="")
+    elif args.keys:
+        print(keys_table())
+    else:
+        print("\n".join(BUNDLED_SCENES))
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of the `jaxfiber` command; returns the exit status."""
+    args = _parser().parse_args(argv)
+    import jax
+
+    jax.config.update(
+        "jax_enable_x64", True
+    )  # simulations need float64; the library itself never does this
+    try:
+        return {"run": _run, "plot": _plot, "scene": _scene}[args.command](args)
+    except KeyboardInterrupt:
+        print(
+            "jaxfiber: interrupted; continue with `jaxfiber run SCENE -o OUT.h5 --resume`",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    except (ValueError, OSError) as e:
+        print(f"jaxfiber: error: {e}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())

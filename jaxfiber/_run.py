@@ -1,0 +1,408 @@
+"""Running a scene: integrate segment by segment, write each segment to HDF5, resume, report.
+
+A run is a host loop over *output segments* (style §4.9): each segment is one `simulate` call from
+the last saved state over the next `time.segment_saves` save times. Every segment has the same
+number of save times (the last one is padded by repeating the final time), so the integrator
+compiles once per scene structure. Resuming restarts from the last segment boundary in the file with
+the same segment boundaries, so a resumed run is bitwise identical to an uninterrupted one (on the
+same machine and software).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._fiber import FiberState, RigidFiber, RigidState
+from ._integrate import last_finite_index, result_message, simulate
+from ._io import TrajectoryFile, package_versions
+from ._scene import Scene, build, scene_from_toml
+
+UNITS = {
+    "time": "time",
+    "positions": "length",
+    "center": "length",
+    "orientations": "1 (unit quaternion w, x, y, z; body → lab)",
+    "orientation": "1 (unit quaternion w, x, y, z; body → lab)",
+    "velocities": "length/time",
+    "velocity": "length/time",
+    "angular_velocities": "rad/time",
+    "angular_velocity": "rad/time",
+    "forces": "force",
+    "torques": "force·length",
+    "hydrodynamic_forces": "force",
+    "hydrodynamic_torques": "force·length",
+    "stresslets": "force·length",
+    "stresslet": "force·length",
+}
+
+
+def _unit_of(name: str) -> str:
+    return UNITS[name.split("/")[0]]
+
+
+@eqx.filter_jit
+def _diagnostics(model, ys):
+    """Per-saved-state datasets (besides `time`) for a batch of states `ys` (leading axis)."""
+    if isinstance(model, RigidFiber):
+        x = jax.vmap(model.bead_positions)(ys)
+        r = jax.vmap(model.response)(ys)
+        n = x.shape[1]
+        out = {
+            "center": ys.center,
+            "orientation": ys.orientation,
+            "positions": x,
+            "orientations": jnp.repeat(ys.orientation[:, None, :], n, axis=1),
+            "velocity": r.velocity,
+            "angular_velocity": r.angular_velocity,
+            "stresslet": r.stresslet,
+            "hydrodynamic_forces": r.bead_forces,
+            "hydrodynamic_torques": r.bead_torques,
+            "stresslets": r.bead_stresslets,
+        }
+        if model.body_force is not None:
+            out["forces/body_force"] = jnp.broadcast_to(model.body_force.astype(x.dtype), x.shape)
+            out["torques/body_force"] = jnp.zeros_like(x)
+        return out
+    d = jax.vmap(model.dynamics)(ys)
+    out = {
+        "positions": ys.positions,
+        "orientations": ys.orientations,
+        "velocities": d.velocities,
+        "angular_velocities": d.angular_velocities,
+        "hydrodynamic_forces": d.hydrodynamic_forces,
+        "hydrodynamic_torques": d.hydrodynamic_torques,
+        "stresslets": d.stresslets,
+    }
+    out.update({f"forces/{k}": v for k, v in d.forces.items()})
+    out.update({f"torques/{k}": v for k, v in d.torques.items()})
+    return out
+
+
+def _row(tree, index):
+    """State `index` of a batch of host (NumPy) states, as device arrays."""
+    return jax.tree.map(lambda a: jnp.asarray(a[index]), tree)
+
+
+def _first_rows(tree, k):
+    """States 0…k of a host batch, the later (possibly non-finite) ones replaced by state 0.
+
+    The batch keeps its size, so the diagnostics never recompile for a failed segment. (Host-side
+    NumPy, like `_row`: eager `jax.numpy` ops would each compile once per process.)
+    """
+
+    def keep(a):
+        mask = (np.arange(a.shape[0]) <= k).reshape(-1, *[1] * (a.ndim - 1))
+        return jnp.asarray(np.where(mask, a, a[0]))
+
+    return jax.tree.map(keep, tree)
+
+
+def _state_at(f: TrajectoryFile, index: int, rigid: bool, dtype):
+    if rigid:
+        return RigidState(
+            jnp.asarray(f.row("center", index), dtype),
+            jnp.asarray(f.row("orientation", index), dtype),
+        )
+    return FiberState(
+        jnp.asarray(f.row("positions", index), dtype),
+        jnp.asarray(f.row("orientations", index), dtype),
+    )
+
+
+def _fmt_time(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:d}:{s:02d}"
+
+
+class _Progress:
+    """Text progress bar on stderr: % of simulated time, elapsed wall time and ETA."""
+
+    def __init__(self, t_total: float, t_done: float, enabled: bool, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.t_total, self.t_first = t_total, t_done
+        self.start = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.printed = -1  # last tenth printed: logs get a line per 10 %, terminals every update
+        self.update(t_done, note="compiling and integrating the first segment…")
+
+    def update(self, t: float, note: str = ""):
+        if not self.enabled:
+            return
+        frac = t / self.t_total if self.t_total > 0 else 1.0
+        if not self.tty:
+            if int(10 * frac) == self.printed:
+                return
+            self.printed = int(10 * frac)
+        elapsed = time.perf_counter() - self.start
+        rate = (t - self.t_first) / elapsed if elapsed > 0 else 0.0
+        eta = (self.t_total - t) / rate if rate > 0 else math.inf
+        bar = "#" * int(round(30 * frac))
+        line = (
+            f"[{bar:-<30}] {100 * frac:5.1f}%  t = {t:.4g}/{self.t_total:.4g}  "
+            f"elapsed {_fmt_time(elapsed)}  ETA {_fmt_time(eta)}  {note}"
+        )
+        self.stream.write(("\r" + line.ljust(100)) if self.tty else line.rstrip() + "\n")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled and self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """What a run did.
+
+    Attributes:
+        scene: the scene run. path: the output file.
+        ok: `True` when the whole duration was simulated successfully.
+        status: `"successful"`, `"failed: …"`, `"incomplete: …"` (stopped by `max_segments`).
+        n_saved: saved states in the file. t_end: time of the last saved state.
+        wall_time: seconds this call took (compilation included).
+        steps, rejected_steps: solver steps, summed over all runs of this file (a resume after a
+            crash counts again the steps of the segment it repeats).
+        segments: output segments integrated by this call.
+    """
+
+    scene: Scene
+    path: str
+    ok: bool
+    status: str
+    n_saved: int
+    t_end: float
+    wall_time: float
+    steps: int
+    rejected_steps: int
+    segments: int
+
+    def summary(self) -> str:
+        s = self.scene
+        src = f" ({s.source})" if s.source else ""
+        flow = s["flow.type"] + (f" rate {s['flow.rate']:g}" if s["flow.rate"] is not None else "")
+        return "\n".join(
+            [
+                f"jaxfiber: scene {s.name!r}{src}",
+                f"  {s['fiber.model']} fiber, N = {s['fiber.n_beads']} beads, "
+                f"hydrodynamics {s['hydrodynamics.level']}, flow {flow}, "
+                f"solver {s['integrator.solver']}",
+                f"  simulated t = 0 → {self.t_end:g} of {s['time.duration']:g} "
+                f"({self.n_saved} saved states, {self.segments} segments this run)",
+                f"  wall time {self.wall_time:.1f} s, solver steps {self.steps} "
+                f"({self.rejected_steps} rejected)",
+                f"  output {self.path}",
+                f"  status {self.status}",
+            ]
+        )
+
+
+def _check_resumable(f: TrajectoryFile, scene: Scene, path: str, dtype):
+    attrs = f.attrs
+    stored = scene_from_toml(attrs["scene"], source=attrs.get("scene_source") or None)
+    diff = stored.physics_differences(scene)
+    if diff:
+        shown = "; ".join(f"{k}: file {stored[k]!r}, given {scene[k]!r}" for k in diff[:4])
+        raise ValueError(
+            f"Cannot resume {path!r}: its scene differs from the given one ({shown}). "
+            "Run with the scene stored in the file, or start over with --force."
+        )
+    status = str(attrs.get("status", ""))
+    if status.startswith("failed"):
+        raise ValueError(
+            f"Cannot resume {path!r}: that run {status}. Fix the scene and start over with --force."
+        )
+    if attrs.get("dtype") != jnp.dtype(dtype).name:
+        raise ValueError(
+            f"Cannot resume {path!r}: it was computed in {attrs.get('dtype')}, this session "
+            f"computes in {jnp.dtype(dtype).name} (enable jax_enable_x64 for float64)."
+        )
+    return attrs
+
+
+def run_scene(
+    scene: Scene,
+    output=None,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    max_segments: int | None = None,
+) -> RunResult:
+    """Simulate a scene and write its trajectory and diagnostics to HDF5, one output segment at a
+    time.
+
+    Args:
+        scene: the `Scene`.
+        output: HDF5 path (default: the scene's `output.path`).
+        resume: continue an interrupted run in `output` (its stored scene must equal `scene`, apart
+            from name and output path); the result equals an uninterrupted run.
+        force: overwrite an existing `output`.
+        progress: show a progress bar on stderr and print a summary on stdout.
+        max_segments: stop after this many segments (status `"incomplete"`, resumable), e.g. for job
+            time limits.
+
+    Returns:
+        `RunResult`. A solver failure does not raise: the run stops, the states up to the failure
+            are written and `status` (in the result and the file) says why. Ctrl-C marks the file
+            "interrupted" (resumable) and re-raises.
+
+    Raises:
+        FileExistsError: `output` exists and neither `force` nor `resume` is set.
+        ValueError: `resume` with a different scene, a failed run, or both `resume` and `force`.
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(
+            f"`scene` must be a Scene (see load_scene / default_scene), got {type(scene).__name__}."
+        )
+    if resume and force:
+        raise ValueError(
+            "`resume` and `force` exclude each other: resume continues the file, force replaces it."
+        )
+    path = os.fspath(output if output is not None else scene["output.path"])
+    scene = scene.with_value("output.path", path)
+    started = time.perf_counter()
+    model, y, save_times, kwargs = build(scene)
+    rigid = isinstance(model, RigidFiber)
+    dtype = jax.tree_util.tree_leaves(y)[0].dtype
+    per = scene["time.segment_saves"]
+    last = len(save_times) - 1
+    n_segments = math.ceil(last / per)
+    steps = rejected = 0
+    prev_wall = 0.0
+    if resume:
+        f = TrajectoryFile.open(path, chunk=per)
+        try:
+            attrs = _check_resumable(f, scene, path, dtype)
+        except BaseException:
+            f.close()
+            raise
+        steps, rejected = int(attrs.get("steps", 0)), int(attrs.get("rejected_steps", 0))
+        prev_wall = float(attrs.get("wall_time", 0.0))
+        n = len(f)
+        if n == last + 1:  # complete already
+            keep, j0 = n, n_segments
+        else:  # back to the last segment boundary: the segments of an uninterrupted run
+            keep = ((n - 1) // per) * per + 1 if n else 0
+            j0 = (keep - 1) // per if keep else 0
+        f.truncate(keep)
+        if keep:
+            y = _state_at(f, keep - 1, rigid, dtype)
+    else:
+        attrs = dict(
+            scene=scene.to_toml(),
+            scene_name=scene.name,
+            scene_source=scene.source or "",
+            versions=package_versions(),
+            units={},
+            dtype=jnp.dtype(dtype).name,
+            model=scene["fiber.model"],
+            n_beads=scene["fiber.n_beads"],
+            hydrodynamics=scene["hydrodynamics.level"],
+            segment_saves=per,
+            status="running",
+            wall_time=0.0,
+            steps=0,
+            accepted_steps=0,
+            rejected_steps=0,
+        )
+        f = TrajectoryFile.create(path, attrs, chunk=per, force=force)
+        j0 = 0
+    bar = _Progress(
+        float(save_times[-1]), float(save_times[min(j0 * per, last)]), progress and j0 < n_segments
+    )
+    status, done = "running", 0
+    f.set_attrs(status=status)
+    try:
+        for j in range(j0, n_segments):
+            if max_segments is not None and done >= max_segments:
+                status = (
+                    f"incomplete: stopped after {done} segments at t = {save_times[j * per]:g}; "
+                    "resume to continue"
+                )
+                break
+            lo = j * per
+            ts = save_times[np.minimum(lo + np.arange(per + 1), last)]
+            n_new = min(per, last - lo)
+            first = 0 if j == 0 else 1  # the start of a later segment is already in the file
+            try:
+                sol = simulate(model, y, ts, **kwargs)
+                ok, message = result_message(sol)
+                steps += int(sol.num_steps)
+                rejected += int(sol.num_rejected_steps)
+                k = n_new if ok else min(last_finite_index(sol), n_new)
+                host = jax.tree.map(np.asarray, sol.ys)  # one transfer per segment
+                if k >= first:
+                    ys = _first_rows(host, k)
+                    rows = {
+                        name: np.asarray(a)[first : k + 1]
+                        for name, a in _diagnostics(model, ys).items()
+                    }
+                    rows["time"] = ts[first : k + 1]
+                    f.append(rows, units={name: _unit_of(name) for name in rows})
+                if ok:
+                    y = _row(host, n_new)
+            except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
+                ok, message = (
+                    False,
+                    str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__,
+                )
+            if not ok:
+                t_saved = save_times[len(f) - 1] if len(f) else float("nan")
+                status = (
+                    f"failed: {message} (in the segment t = {ts[0]:g} … {ts[-1]:g}; "
+                    f"states up to t = {t_saved:g} are saved)"
+                )
+                break
+            done += 1
+            bar.update(float(save_times[lo + n_new]))
+        else:
+            status = "successful"
+    except KeyboardInterrupt:
+        status = (
+            f"interrupted at t = {save_times[len(f) - 1] if len(f) else 0:g}; resume to continue"
+        )
+        raise
+    except Exception as e:  # a bug or an I/O error: the file says so, and the error propagates
+        status = f"failed: {type(e).__name__}: {e}"
+        raise
+    finally:
+        bar.close()
+        wall = time.perf_counter() - started
+        n_saved = len(f)
+        f.set_attrs(
+            status=status,
+            wall_time=prev_wall + wall,
+            steps=steps,
+            rejected_steps=rejected,
+            accepted_steps=steps - rejected,
+            units={name: _unit_of(name) for name in f.dataset_names()},
+        )
+        f.close()
+    result = RunResult(
+        scene=scene,
+        path=path,
+        ok=status == "successful",
+        status=status,
+        n_saved=n_saved,
+        t_end=float(save_times[n_saved - 1]) if n_saved else 0.0,
+        wall_time=wall,
+        steps=steps,
+        rejected_steps=rejected,
+        segments=done,
+    )
+    if progress:
+        print(result.summary(), flush=True)
+    return result
