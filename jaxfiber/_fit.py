@@ -66,10 +66,22 @@ ALIASES.update({"ks": "stretch_stiffness", "kb": "bend_stiffness", "kt": "twist_
 LOSSES = ("positions", "final_shape", "end_to_end", "curvature")
 OPTIMIZERS = ("adam", "lbfgs")
 
-_TERMS = ("stretch", "bend", "twist")  # energy-term names of the three elastic stiffnesses, in log_k order
+_TERMS = (
+    "stretch",
+    "bend",
+    "twist",
+)  # energy-term names of the three elastic stiffnesses, in log_k order
 _TERM_OF = {"stretch_stiffness": "stretch", "bend_stiffness": "bend", "twist_stiffness": "twist"}
 _EFFECT_OF = {"stretch": "effects.stretch", "bend": "effects.bending", "twist": "effects.torsion"}
-_STIFFNESS_KEY = {"stretch": "fiber.stretch_stiffness", "bend": "fiber.bend_stiffness", "twist": "fiber.twist_stiffness"}
+_STIFFNESS_KEY = {
+    "stretch": "fiber.stretch_stiffness",
+    "bend": "fiber.bend_stiffness",
+    "twist": "fiber.twist_stiffness",
+}
+
+_N_SLOTS = 3
+"""Length of the optimised vector: fitted log-parameters first, the rest held at 0 with zero gradient, so every
+parameter subset of one model structure shares one compiled optimizer step."""
 
 _TRACES = {"objective": 0, "adam": 0, "lbfgs": 0}
 """Trace counters of the module's jitted programs (tests assert one compilation per fit)."""
@@ -117,7 +129,9 @@ def shape_measure(loss: str, positions):
         return end_to_end_distance(positions)
     if loss == "curvature":
         return mean_curvature(positions)
-    raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
+    raise ValueError(
+        f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
+    )
 
 
 def _loss_scale(loss: str, bead_radius):
@@ -155,8 +169,11 @@ def canonical_parameters(params) -> tuple[str, ...]:
         names.append(name)
     if not names:
         raise ValueError("Give at least one parameter to fit, e.g. params=('bend_stiffness',).")
-    clashes = [("youngs_modulus", "stretch_stiffness"), ("youngs_modulus", "bend_stiffness"),
-               ("shear_modulus", "twist_stiffness")]
+    clashes = [
+        ("youngs_modulus", "stretch_stiffness"),
+        ("youngs_modulus", "bend_stiffness"),
+        ("shear_modulus", "twist_stiffness"),
+    ]
     for a, b in clashes:
         if a in names and b in names:
             raise ValueError(f"`{a}` and `{b}` both set {b.replace('_', ' ')}; fit one of them.")
@@ -169,7 +186,9 @@ def load_target(path) -> dict:
 
     data = read_output(path)
     if "positions" not in data:
-        raise ValueError(f"Target file {os.fspath(path)!r} has no `positions` dataset (is it a `jaxfiber run` file?).")
+        raise ValueError(
+            f"Target file {os.fspath(path)!r} has no `positions` dataset (is it a `jaxfiber run` file?)."
+        )
     return {"time": data.get("time"), "positions": data["positions"], "source": os.fspath(path)}
 
 
@@ -196,7 +215,9 @@ def prepare_target(target, loss: str, save_times, n_beads: int) -> np.ndarray:
         ValueError: wrong shape, non-finite values, or save times that differ from the simulation's.
     """
     if loss not in LOSSES:
-        raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
+        raise ValueError(
+            f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
+        )
     d = _as_target_dict(target)
     where = f" (from {d['source']!r})" if d.get("source") else ""
     keys = [k for k in ("positions", "data", loss) if d.get(k) is not None]
@@ -221,8 +242,12 @@ def prepare_target(target, loss: str, save_times, n_beads: int) -> np.ndarray:
         )
     if times is not None:
         if times.ndim != 1 or (data.ndim != 2 and times.shape[0] != data.shape[0]):
-            raise ValueError(f"Target `time`{where} has shape {times.shape}, its data {data.shape}.")
-        close = lambda a, b: a.shape == b.shape and np.allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, abs(b[-1])))
+            raise ValueError(
+                f"Target `time`{where} has shape {times.shape}, its data {data.shape}."
+            )
+        close = lambda a, b: (
+            a.shape == b.shape and np.allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, abs(b[-1])))
+        )
         if loss == "final_shape":
             ok = times.size >= 1 and close(times[-1:], save_times[-1:])
         else:
@@ -248,7 +273,9 @@ def prepare_target(target, loss: str, save_times, n_beads: int) -> np.ndarray:
         if trajectory:
             data = data[-1]
         if data.shape != (n_beads, 3):
-            raise ValueError(f"loss='final_shape' needs a shape ({n_beads}, 3) or a trajectory, got {data.shape}{where}.")
+            raise ValueError(
+                f"loss='final_shape' needs a shape ({n_beads}, 3) or a trajectory, got {data.shape}{where}."
+            )
         return np.asarray(shape_measure("final_shape", jnp.asarray(data[None])))
     if loss == "curvature" and n_beads < 3:
         raise ValueError(f"loss='curvature' needs at least 3 beads, the model has {n_beads}.")
@@ -290,19 +317,25 @@ class _Problem(eqx.Module):
     target: jax.Array
     loss: str = eqx.field(static=True)
     term_indices: tuple = eqx.field(static=True)  # index in model.energies of each log_k entry
-    solve_options: tuple = eqx.field(static=True)  # sorted (name, value) pairs of `simulate` options
+    solve_options: tuple = eqx.field(
+        static=True
+    )  # sorted (name, value) pairs of `simulate` options
     adjoint: str = eqx.field(static=True)
 
     def with_log_stiffness(self, log_k):
         """The model with each elastic term's stiffness set to exp(log_k) (leaves replaced, tree unchanged)."""
         where = lambda m: tuple(m.energies[i].stiffness for i in self.term_indices)
-        values = tuple(jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype)
-                       for j, i in enumerate(self.term_indices))
+        values = tuple(
+            jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype)
+            for j, i in enumerate(self.term_indices)
+        )
         return eqx.tree_at(where, self.model, values)
 
     def loss_value(self, log_k):
         model = self.with_log_stiffness(log_k)
-        sol = simulate(model, self.y0, self.save_times, adjoint=self.adjoint, **dict(self.solve_options))
+        sol = simulate(
+            model, self.y0, self.save_times, adjoint=self.adjoint, **dict(self.solve_options)
+        )
         prediction = shape_measure(self.loss, sol.ys.positions)
         residual = prediction - self.target.astype(prediction.dtype)
         scale = _loss_scale(self.loss, model.bead_radius.astype(prediction.dtype))
@@ -340,7 +373,9 @@ def _lbfgs_step(theta, state, value, grad, problem: _Problem, matrix, offset, le
 
 def _strong(tree):
     """Every array leaf with a strong (not weak) dtype, so optimizer states keep one type (no retrace)."""
-    return jax.tree.map(lambda a: jnp.asarray(a, dtype=a.dtype) if isinstance(a, jax.Array) else a, tree)
+    return jax.tree.map(
+        lambda a: jnp.asarray(a, dtype=a.dtype) if isinstance(a, jax.Array) else a, tree
+    )
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -396,16 +431,19 @@ class FitResult:
 
     def summary(self) -> str:
         vals = ", ".join(
-            f"{p} = {self.values[p]:.6g} (from {self.initial_values[p]:.6g}) {PARAMETERS[p][0]}" for p in self.parameters
+            f"{p} = {self.values[p]:.6g} (from {self.initial_values[p]:.6g}) {PARAMETERS[p][0]}"
+            for p in self.parameters
         )
-        return "\n".join([
-            f"jaxfiber fit: {self.optimizer}, loss {self.loss!r}, {self.iterations} iterations, "
-            f"{'converged' if self.converged else 'not converged'} ({self.status})",
-            f"  {vals}",
-            f"  final loss {self.final_loss:.6g} (rms residual {self.final_rms:.4g}), "
-            f"|grad| {self.grad_norm_history[-1]:.3g}",
-            f"  wall time {self.wall_time:.1f} s (first iterate {self.first_iteration_time:.1f} s)",
-        ])
+        return "\n".join(
+            [
+                f"jaxfiber fit: {self.optimizer}, loss {self.loss!r}, {self.iterations} iterations, "
+                f"{'converged' if self.converged else 'not converged'} ({self.status})",
+                f"  {vals}",
+                f"  final loss {self.final_loss:.6g} (rms residual {self.final_rms:.4g}), "
+                f"|grad| {self.grad_norm_history[-1]:.3g}",
+                f"  wall time {self.wall_time:.1f} s (first iterate {self.first_iteration_time:.1f} s)",
+            ]
+        )
 
     def save(self, path, *, force: bool = False):
         """Write the history, fitted values and fitted scene (TOML attribute) to HDF5 (see `_fit_io.write_fit`)."""
@@ -434,9 +472,13 @@ class _FitProgress:
             return
         frac = k / self.total if self.total else 1.0
         bar = "#" * int(round(20 * frac))
-        vals = " ".join(f"{PARAMETERS[n][1]}={v:.5g}" for n, v in zip(self.names, values, strict=True))
+        vals = " ".join(
+            f"{PARAMETERS[n][1]}={v:.5g}" for n, v in zip(self.names, values, strict=True)
+        )
         el = time.perf_counter() - self.start
-        self._write(f"fit [{bar:-<20}] {k:>4d}/{self.total}  loss {loss:.4e}  |grad| {grad_norm:.3e}  {vals}  ({el:.0f} s)")
+        self._write(
+            f"fit [{bar:-<20}] {k:>4d}/{self.total}  loss {loss:.4e}  |grad| {grad_norm:.3e}  {vals}  ({el:.0f} s)"
+        )
 
     def close(self, message: str):
         if self.enabled:
@@ -467,7 +509,9 @@ def _resolve_problem(scene_or_builder):
     model, y0, save_times = obj[:3]
     kwargs = dict(obj[3]) if len(obj) == 4 else {}
     if not isinstance(model, FlexibleFiber):
-        raise ValueError(f"Only flexible fibers have elastic parameters to fit, got a {type(model).__name__}.")
+        raise ValueError(
+            f"Only flexible fibers have elastic parameters to fit, got a {type(model).__name__}."
+        )
     return model, y0, np.asarray(save_times, dtype=float), kwargs, scene
 
 
@@ -477,7 +521,7 @@ def _parameter_map(names, model, scene, term_index):
     n_terms = len(term_index)
     terms = list(term_index)
     log_k0 = np.array([math.log(float(model.energies[term_index[t]].stiffness)) for t in terms])
-    matrix = np.zeros((n_terms, len(names)))
+    matrix = np.zeros((n_terms, _N_SLOTS))
     offset = log_k0.copy()
     initial = {}
     factors = {"stretch": math.pi * a / 2, "bend": math.pi * a**3 / 8, "twist": math.pi * a**3 / 4}
@@ -494,7 +538,11 @@ def _parameter_map(names, model, scene, term_index):
         present = [t for t in sets if t in term_index]
         if not present:
             raise ValueError(_missing_term(name, sets[0], scene))
-        if scene is not None and scene[PARAMETERS[name][2]] is not None and scene["fiber.youngs_modulus"] is not None:
+        if (
+            scene is not None
+            and scene[PARAMETERS[name][2]] is not None
+            and scene["fiber.youngs_modulus"] is not None
+        ):
             value = float(scene[PARAMETERS[name][2]])
         else:  # from the stiffness it sets (bending for E: the one a bending fit is about)
             t = "bend" if "bend" in present else present[0]
@@ -510,7 +558,9 @@ def _missing_term(name, term, scene):
     effect = _EFFECT_OF[term]
     if scene is not None:
         return f"`{name}` cannot be fitted: the scene has {effect} = false, so its model has no {term} term."
-    return f"`{name}` cannot be fitted: the model has no {term} term (built with that stiffness None)."
+    return (
+        f"`{name}` cannot be fitted: the model has no {term} term (built with that stiffness None)."
+    )
 
 
 def _fitted_scene(scene, values: dict, stiffness: dict):
@@ -581,25 +631,37 @@ def fit(
     started = time.perf_counter()
     names = canonical_parameters(params)
     if optimizer not in OPTIMIZERS:
-        raise ValueError(f"Unknown optimizer {optimizer!r}; choose one of {', '.join(OPTIMIZERS)}.{nearest(optimizer, OPTIMIZERS)}")
+        raise ValueError(
+            f"Unknown optimizer {optimizer!r}; choose one of {', '.join(OPTIMIZERS)}.{nearest(optimizer, OPTIMIZERS)}"
+        )
     if loss not in LOSSES:
-        raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
+        raise ValueError(
+            f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
+        )
     if adjoint not in ADJOINTS:
-        raise ValueError(f"Unknown adjoint {adjoint!r}; choose one of {', '.join(ADJOINTS)}.{nearest(adjoint, ADJOINTS)}")
+        raise ValueError(
+            f"Unknown adjoint {adjoint!r}; choose one of {', '.join(ADJOINTS)}.{nearest(adjoint, ADJOINTS)}"
+        )
     if int(max_iterations) < 0:
         raise ValueError(f"`max_iterations` must be ≥ 0, got {max_iterations}.")
     if not (tolerance >= 0 and math.isfinite(tolerance)):
         raise ValueError(f"`tolerance` must be a finite number ≥ 0, got {tolerance!r}.")
     model, y0, save_times, kwargs, scene = _resolve_problem(scene_or_builder)
     n_beads = int(y0.positions.shape[0])
-    source = target.get("source") if isinstance(target, Mapping) else (os.fspath(target) if isinstance(target, str | os.PathLike) else None)
+    source = (
+        target.get("source")
+        if isinstance(target, Mapping)
+        else (os.fspath(target) if isinstance(target, str | os.PathLike) else None)
+    )
     target_data = prepare_target(target, loss, save_times, n_beads)
 
     term_index = {e.name: i for i, e in enumerate(model.energies) if e.name in _TERMS}
     term_index = {t: term_index[t] for t in _TERMS if t in term_index}
     for t, i in term_index.items():
         if model.energies[i].stiffness.shape != ():
-            raise ValueError(f"The {t} stiffness is per bond (shape {model.energies[i].stiffness.shape}); fits need a scalar.")
+            raise ValueError(
+                f"The {t} stiffness is per bond (shape {model.energies[i].stiffness.shape}); fits need a scalar."
+            )
     initial, matrix, offset = _parameter_map(names, model, scene, term_index)
     dtype = y0.positions.dtype
     problem = _Problem(
@@ -613,7 +675,8 @@ def fit(
         adjoint=adjoint,
     )
     lr = learning_rate if learning_rate is not None else (0.1 if optimizer == "adam" else None)
-    theta = jnp.asarray(np.log([initial[n] for n in names]), dtype=dtype)
+    p = len(names)
+    theta = jnp.asarray(np.pad(np.log([initial[n] for n in names]), (0, _N_SLOTS - p)), dtype=dtype)
     matrix_j, offset_j = jnp.asarray(matrix, dtype), jnp.asarray(offset, dtype)
     traces0 = sum(_TRACES.values())
     bar = _FitProgress(progress, int(max_iterations), names)
@@ -638,19 +701,22 @@ def fit(
         v, gn = float(value), float(jnp.linalg.norm(grad))
         if not (math.isfinite(v) and math.isfinite(gn)):
             status = (
-                f"the simulation failed (non-finite loss or gradient) at {_fmt_values(names, np.exp(np.asarray(theta)))}; "
+                f"the simulation failed (non-finite loss or gradient) at {_fmt_values(names, np.exp(np.asarray(theta)[:p]))}; "
                 "stopped at the previous iterate (check the scene's max_steps / tolerances at those values)"
             )
             break
         losses.append(v)
         gnorms.append(gn)
-        thetas.append(np.asarray(theta))
+        thetas.append(np.asarray(theta)[:p])
         bar.update(k, v, gn, np.exp(thetas[-1]))
         if gn <= tolerance:
             converged, status = True, f"gradient norm {gn:.3g} ≤ tolerance {tolerance:g}"
             break
         if k >= 1 and losses[-2] >= v and losses[-2] - v <= tolerance * max(abs(v), 1e-300):
-            converged, status = True, f"relative loss decrease {(losses[-2] - v) / max(v, 1e-300):.3g} ≤ tolerance {tolerance:g}"
+            converged, status = (
+                True,
+                f"relative loss decrease {(losses[-2] - v) / max(v, 1e-300):.3g} ≤ tolerance {tolerance:g}",
+            )
             break
         if k >= max_iterations:
             status = f"reached max_iterations = {max_iterations}"
@@ -659,10 +725,14 @@ def fit(
             theta, state = _adam_step(theta, state, grad, lr_arr)
             value, grad = evaluate(theta)
         else:
-            theta, state = _lbfgs_step(theta, state, value, grad, problem, matrix_j, offset_j, lr_arr)
+            theta, state = _lbfgs_step(
+                theta, state, value, grad, problem, matrix_j, offset_j, lr_arr
+            )
             value, grad = optax.tree.get(state, "value"), optax.tree.get(state, "grad")
             if not (bool(jnp.isfinite(value)) and bool(jnp.all(jnp.isfinite(grad)))):
-                value, grad = evaluate(theta)  # value_and_grad_from_state's rule: recompute when not stored/finite
+                value, grad = evaluate(
+                    theta
+                )  # value_and_grad_from_state's rule: recompute when not stored/finite
         k += 1
     if not losses:
         raise ValueError(
@@ -671,9 +741,17 @@ def fit(
         )
     theta_final = thetas[-1]
     values = {n: float(np.exp(theta_final[j])) for j, n in enumerate(names)}
-    log_k = offset + matrix @ theta_final
-    stiffness = {t: float(np.exp(log_k[j])) for j, t in enumerate(term_index)}
-    fitted_model = problem.with_log_stiffness(jnp.asarray(log_k, dtype))
+    log_k = offset + matrix[:, :p] @ theta_final
+    fitted_terms = matrix[:, :p].any(axis=1)  # terms no fitted parameter touches keep their exact value
+    stiffness = {
+        t: float(np.exp(log_k[j])) if fitted_terms[j] else float(model.energies[term_index[t]].stiffness)
+        for j, t in enumerate(term_index)
+    }
+    fitted_model = eqx.tree_at(
+        lambda m: tuple(m.energies[i].stiffness for i in term_index.values()),
+        model,
+        tuple(jnp.asarray(k, model.energies[i].stiffness.dtype) for k, i in zip(stiffness.values(), term_index.values(), strict=True)),
+    )
     fitted_scene = _fitted_scene(scene, values, stiffness) if scene is not None else None
     a = float(model.bead_radius)
     final_loss = losses[-1]
@@ -702,8 +780,10 @@ def fit(
         first_iteration_time=first_time,
         target_source=source,
     )
-    bar.close(f"{'converged' if converged else 'stopped'}: {status}; {_fmt_values(names, values.values())}, "
-              f"final loss {final_loss:.4g}")
+    bar.close(
+        f"{'converged' if converged else 'stopped'}: {status}; {_fmt_values(names, values.values())}, "
+        f"final loss {final_loss:.4g}"
+    )
     return result
 
 
@@ -711,8 +791,14 @@ def _fmt_values(names, values) -> str:
     return ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, values, strict=True))
 
 
-def trajectory_loss(scene_or_builder, target, log_stiffness=None, *, loss: str = "positions",
-                    adjoint: str = "recursive_checkpoint"):
+def trajectory_loss(
+    scene_or_builder,
+    target,
+    log_stiffness=None,
+    *,
+    loss: str = "positions",
+    adjoint: str = "recursive_checkpoint",
+):
     """(loss, gradient) with respect to the log-stiffness of every elastic term present, in the order
     stretch, bend, twist — the fit's objective, for checks and custom optimizers.
 
@@ -727,8 +813,16 @@ def trajectory_loss(scene_or_builder, target, log_stiffness=None, *, loss: str =
     term_index = {e.name: i for i, e in enumerate(model.energies) if e.name in _TERMS}
     term_index = {t: term_index[t] for t in _TERMS if t in term_index}
     dtype = y0.positions.dtype
-    problem = _Problem(model, y0, jnp.asarray(save_times, dtype), jnp.asarray(target_data, dtype), loss,
-                       tuple(term_index.values()), tuple(sorted(kwargs.items())), adjoint)
+    problem = _Problem(
+        model,
+        y0,
+        jnp.asarray(save_times, dtype),
+        jnp.asarray(target_data, dtype),
+        loss,
+        tuple(term_index.values()),
+        tuple(sorted(kwargs.items())),
+        adjoint,
+    )
     if log_stiffness is None:
         log_stiffness = [math.log(float(model.energies[i].stiffness)) for i in term_index.values()]
     value, grad = _objective(jnp.asarray(log_stiffness, dtype), problem)
@@ -741,19 +835,43 @@ def trajectory_loss(scene_or_builder, target, log_stiffness=None, *, loss: str =
 
 def add_fit_parser(subparsers) -> None:
     """Add the `fit` subcommand to an `argparse` subparsers object."""
-    p = subparsers.add_parser("fit", help="fit stiffnesses or moduli of a scene to a target trajectory")
-    p.add_argument("scene", help="scene TOML file or bundled scene name (its values are the starting point)")
-    p.add_argument("--target", required=True, help="HDF5 file written by `jaxfiber run` (datasets time, positions)")
-    p.add_argument("--params", default="bend_stiffness",
-                   help="comma-separated parameters: stretch_stiffness,bend_stiffness,twist_stiffness,"
-                        "youngs_modulus,shear_modulus or k_s,k_b,k_t,E,G (default: bend_stiffness)")
-    p.add_argument("--loss", default="positions", choices=LOSSES, help="what to compare (default: positions)")
+    p = subparsers.add_parser(
+        "fit", help="fit stiffnesses or moduli of a scene to a target trajectory"
+    )
+    p.add_argument(
+        "scene", help="scene TOML file or bundled scene name (its values are the starting point)"
+    )
+    p.add_argument(
+        "--target",
+        required=True,
+        help="HDF5 file written by `jaxfiber run` (datasets time, positions)",
+    )
+    p.add_argument(
+        "--params",
+        default="bend_stiffness",
+        help="comma-separated parameters: stretch_stiffness,bend_stiffness,twist_stiffness,"
+        "youngs_modulus,shear_modulus or k_s,k_b,k_t,E,G (default: bend_stiffness)",
+    )
+    p.add_argument(
+        "--loss", default="positions", choices=LOSSES, help="what to compare (default: positions)"
+    )
     p.add_argument("--optimizer", default="adam", choices=OPTIMIZERS, help="default: adam")
-    p.add_argument("--iterations", type=int, default=100, help="most optimizer updates (default: 100)")
-    p.add_argument("--learning-rate", type=float, default=None, help="adam: default 0.1 (log space); lbfgs: line search")
-    p.add_argument("--tolerance", type=float, default=1e-6, help="convergence tolerance (default: 1e-6)")
+    p.add_argument(
+        "--iterations", type=int, default=100, help="most optimizer updates (default: 100)"
+    )
+    p.add_argument(
+        "--learning-rate",
+        type=float,
+        default=None,
+        help="adam: default 0.1 (log space); lbfgs: line search",
+    )
+    p.add_argument(
+        "--tolerance", type=float, default=1e-6, help="convergence tolerance (default: 1e-6)"
+    )
     p.add_argument("--adjoint", default="recursive_checkpoint", choices=tuple(ADJOINTS))
-    p.add_argument("-o", "--output", default="fit.h5", help="HDF5 file for the fit history (default: fit.h5)")
+    p.add_argument(
+        "-o", "--output", default="fit.h5", help="HDF5 file for the fit history (default: fit.h5)"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines and no summary")
 
@@ -763,7 +881,9 @@ def run_fit_command(args) -> int:
     from ._scene import load_scene
 
     if os.path.exists(args.output) and not args.force:
-        raise FileExistsError(f"Output file {args.output!r} already exists; pass --force to overwrite it.")
+        raise FileExistsError(
+            f"Output file {args.output!r} already exists; pass --force to overwrite it."
+        )
     scene = load_scene(args.scene)
     result = fit(
         scene,
@@ -801,4 +921,3 @@ __all__ = [
     "shape_measure",
     "trajectory_loss",
 ]
-

@@ -46,7 +46,9 @@ from ._io import package_versions
 def _create(path, force: bool) -> h5py.File:
     path = os.fspath(path)
     if os.path.exists(path) and not force:
-        raise FileExistsError(f"Output file {path!r} already exists; pass force=True (CLI: --force) to overwrite it.")
+        raise FileExistsError(
+            f"Output file {path!r} already exists; pass force=True (CLI: --force) to overwrite it."
+        )
     return h5py.File(path, "w")
 
 
@@ -80,7 +82,9 @@ def write_fit(result, path, *, force: bool = False) -> None:
         f.attrs["iterations"] = int(result.iterations)
         f.attrs["loss_kind"] = result.loss
         f.attrs["optimizer"] = result.optimizer
-        f.attrs["learning_rate"] = float("nan") if result.learning_rate is None else float(result.learning_rate)
+        f.attrs["learning_rate"] = (
+            float("nan") if result.learning_rate is None else float(result.learning_rate)
+        )
         f.attrs["tolerance"] = float(result.tolerance)
         f.attrs["adjoint"] = result.adjoint
         f.attrs["wall_time"] = float(result.wall_time)
@@ -111,7 +115,9 @@ def read_fit(path) -> dict:
         }
 
 
-def write_sweep(path, arrays: dict, vary: dict, grid: dict, scenes, attrs: dict, *, force: bool = False) -> None:
+def write_sweep(
+    path, arrays: dict, vary: dict, grid: dict, scenes, attrs: dict, *, force: bool = False
+) -> None:
     """Write a sweep: member arrays (`{"time", "positions", ...}`), per-member coordinates `vary`, the listed
     values `grid`, member scene TOML texts `scenes` and file attributes (dicts/lists stored as JSON)."""
     with _create(path, force) as f:
@@ -121,16 +127,30 @@ def write_sweep(path, arrays: dict, vary: dict, grid: dict, scenes, attrs: dict,
             if a.dtype.kind == "U" or a.dtype == object:
                 f.create_dataset(name, data=np.asarray(a, dtype=object), dtype=h5py.string_dtype())
             elif a.ndim >= 3:
-                f.create_dataset(name, data=a, compression="gzip", compression_opts=4, shuffle=True,
-                                 chunks=(1, *a.shape[1:]))
+                f.create_dataset(
+                    name,
+                    data=a,
+                    compression="gzip",
+                    compression_opts=4,
+                    shuffle=True,
+                    chunks=(1, *a.shape[1:]),
+                )
             else:
                 f.create_dataset(name, data=a)
         for group, values in (("vary", vary), ("grid", grid)):
             g = f.create_group(group)
             for key, v in values.items():
-                g.create_dataset(key, data=np.asarray(v))
-        f.create_dataset("scenes", data=np.asarray(list(scenes), dtype=object), dtype=h5py.string_dtype(),
-                         compression="gzip")
+                v = np.asarray(v)
+                if v.dtype.kind in "UO":  # e.g. flow.type: HDF5 variable-length strings
+                    g.create_dataset(key, data=v.astype(object), dtype=h5py.string_dtype())
+                else:
+                    g.create_dataset(key, data=v)
+        f.create_dataset(
+            "scenes",
+            data=np.asarray(list(scenes), dtype=object),
+            dtype=h5py.string_dtype(),
+            compression="gzip",
+        )
         for k, v in attrs.items():
             f.attrs[k] = json.dumps(v) if isinstance(v, dict | list | tuple) else v
 
@@ -146,7 +166,9 @@ def read_sweep(path) -> dict:
         out["attrs"] = attrs
         for name, obj in f.items():
             if isinstance(obj, h5py.Group):
-                out[name] = {k: obj[k][()] for k in obj}
+                out[name] = {
+                    k: (obj[k].asstr()[()] if obj[k].dtype.kind == "O" else obj[k][()]) for k in obj
+                }
             elif obj.dtype.kind == "O":
                 out[name] = [s.decode() if isinstance(s, bytes) else s for s in obj[()]]
             else:

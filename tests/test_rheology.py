@@ -1,0 +1,227 @@
+"""Single-fiber rheology: stresslets, intrinsic viscosity, N1/N2, periods, orbit classes, the rigid study.
+
+Reference values: one sphere [η] = 5/2 (physics.md §0 #1), Jeffery period and free-drain closed forms
+(§1.3, §3.6), vanishing orbit-averaged N1 and N2 of rigid particles (§3.6).
+"""
+
+import csv
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxfiber as jf
+from jaxfiber import _rheology as rh, _study as st
+from jaxfiber._build import rigid_fiber
+from jaxfiber._fiber import RigidState, straight_positions
+from jaxfiber._integrate import result_message, simulate
+
+A = 1.0
+ETA = 1.0
+SHEAR = jf.simple_shear(1.0)
+
+
+def _orbit(n, level, n_angles=128):
+    return rh.rigid_in_plane_orbit(
+        straight_positions(n, 2 * A),
+        bead_radius=A,
+        viscosity=ETA,
+        hydrodynamics=level,
+        n_angles=n_angles,
+    )
+
+
+@pytest.mark.parametrize("level", ["free_drain", "fts"])
+def test_one_bead_intrinsic_viscosity_is_einstein(level):
+    """One rigid sphere in simple shear: [η] = 5/2 (1e-10), from the response and from particle_stresslet."""
+    x = jnp.zeros((1, 3))
+    r = jax.jit(
+        lambda x: jf.rigid_body_response(
+            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level
+        )
+    )(x)
+    s = rh.particle_stresslet(x, r.bead_forces, r.bead_stresslets)
+    np.testing.assert_allclose(s, r.stresslet, atol=1e-14)
+    q = rh.intrinsic_quantities(s, ETA, 1.0, 1, A)
+    np.testing.assert_allclose(q["intrinsic_viscosity"], 2.5, rtol=1e-10)
+    assert abs(q["n1"]) < 1e-12 and abs(q["n2"]) < 1e-12
+    o = _orbit(1, level, n_angles=8)
+    np.testing.assert_allclose(o["mean_intrinsic_viscosity"], 2.5, rtol=1e-10)
+    np.testing.assert_allclose(o["period_strain"], 4 * np.pi, rtol=1e-12)  # a sphere turns at γ̇/2
+
+
+def test_ft_level_has_no_einstein_term():
+    """At FT the beads carry no stresslet: one sphere has [η] = 0 and a chain's stress is the force dipole only."""
+    response = jax.jit(
+        lambda x: jf.rigid_body_response(
+            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics="ft"
+        )
+    )
+    r1 = response(jnp.zeros((1, 3)))
+    assert float(jnp.max(jnp.abs(r1.stresslet))) == 0.0
+    x = jnp.asarray(straight_positions(5, 2 * A, direction=(1.0, 0.4, 0.0)))
+    r = response(x)
+    assert float(jnp.max(jnp.abs(r.bead_stresslets))) == 0.0
+    dipole_only = rh.particle_stresslet(x, r.bead_forces, jnp.zeros((5, 3, 3)))
+    np.testing.assert_allclose(dipole_only, r.stresslet, atol=1e-13)
+
+
+@pytest.mark.parametrize("level", ["free_drain", "ft", "fts"])
+def test_rigid_orbit_averaged_normal_stresses_vanish(level):
+    """Tumbling rigid chain: orbit-averaged [N1], [N2] vanish (< 1e-8) although they are O(1) along the orbit."""
+    o = _orbit(6, level)
+    assert float(jnp.max(jnp.abs(o["n1"]))) > 0.1
+    assert abs(float(o["mean_n1"])) < 1e-8 and abs(float(o["mean_n2"])) < 1e-8
+
+
+@pytest.mark.parametrize("n", [2, 5, 10, 30])
+def test_free_drain_rigid_chain_matches_closed_form(n):
+    """Free drain: γ̇T = 2π(r_e + 1/r_e), r_e = √((N²+1)/2); ⟨[η]⟩ = closed form of physics.md §3.6 (1e-8)."""
+    o = _orbit(n, "free_drain", n_angles=256)
+    re = np.sqrt((n**2 + 1) / 2)
+    np.testing.assert_allclose(o["period_strain"], 2 * np.pi * (re + 1 / re), rtol=1e-10)
+    np.testing.assert_allclose(o["effective_aspect_ratio"], re, rtol=1e-8)
+    np.testing.assert_allclose(o["jeffery_b"], (n**2 - 1) / (n**2 + 3), rtol=1e-10)
+    np.testing.assert_allclose(
+        o["mean_intrinsic_viscosity"], rh.free_drain_tumbling_viscosity(n), rtol=1e-8
+    )
+    # without the Einstein term (what an FT-like model without bead stresslets would give)
+    np.testing.assert_allclose(
+        o["mean_intrinsic_viscosity"] - 2.5,
+        rh.free_drain_tumbling_viscosity(n, einstein=False),
+        rtol=1e-8,
+    )
+
+
+def test_quadrature_is_converged():
+    """The trapezoid rule over the angle converges exponentially (error ~ exp(−2M Im φ*), φ* the complex pole of
+    1/φ̇): N = 10 at FT, 32 → 64 → 128 angles: errors fall from ~1e-4 to below 1e-12."""
+    o = [_orbit(10, "ft", m) for m in (32, 64, 128)]
+    for k in ("period_strain", "mean_intrinsic_viscosity"):
+        e1 = abs(float(o[0][k] / o[2][k]) - 1)
+        e2 = abs(float(o[1][k] / o[2][k]) - 1)
+        assert e2 < 1e-6 and e2 < e1 / 100, (k, e1, e2)
+
+
+def test_quadrature_period_equals_simulated_period():
+    """A simulated rigid chain (FTS) takes the quadrature period (1e-6) and averages to the same ⟨[η]⟩, ⟨[N1]⟩."""
+    n, level = 5, "fts"
+    o = _orbit(n, level)
+    period = float(o["period"])
+    model, state = rigid_fiber(
+        straight_positions(n, 2 * A), bead_radius=A, viscosity=ETA, flow=SHEAR, hydrodynamics=level
+    )
+    phi0 = 0.3
+    state = RigidState(state.center, jnp.asarray([np.cos(phi0 / 2), 0.0, 0.0, np.sin(phi0 / 2)]))
+    ts = jnp.linspace(0.0, 1.1 * period, 441)
+    sol = simulate(model, state, ts, rtol=1e-10, atol=1e-12)
+    assert result_message(sol)[0]
+    r = rh.trajectory_rheology(model, sol.ts, sol.ys)
+    np.testing.assert_allclose(r["angle"][0], phi0, atol=1e-12)
+    assert r["angle"][-1] < r["angle"][0] - 2 * np.pi  # clockwise, more than one turn
+    np.testing.assert_allclose(r["period"], period, rtol=1e-6)
+    np.testing.assert_allclose(
+        r["mean_intrinsic_viscosity"], o["mean_intrinsic_viscosity"], rtol=1e-6
+    )
+    assert abs(r["mean_n1"]) < 1e-5 and abs(r["mean_n2"]) < 1e-5
+    # instantaneous values along the simulated orbit = quadrature values at the same angle
+    phi = np.mod(r["angle"], np.pi)
+    eta_q = np.interp(phi, np.asarray(o["phi"]), np.asarray(o["intrinsic_viscosity"]), period=np.pi)
+    np.testing.assert_allclose(
+        r["intrinsic_viscosity"], eta_q, atol=1e-2 * float(o["mean_intrinsic_viscosity"])
+    )
+
+
+def test_flexible_particle_stresslet_approaches_rigid():
+    """Stiffening a flexible chain (FTS, E* ×10): its particle stresslet → the rigid one at the same positions."""
+    level = "fts"
+    rest, _ = st.perturbed_initial_state(5, angle=0.4, amplitude=0.0)
+    response = jax.jit(
+        lambda x: jf.rigid_body_response(
+            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level
+        )
+    )
+    errs = []
+    for e in (1e3, 1e4):
+        model, rest_state = st.flexible_model(rest, level, e)
+        k_b = np.pi / 8 * e
+        sol = simulate(
+            model, rest_state, jnp.asarray([0.0, 40 * 8 * np.pi / k_b + 0.3]), rtol=1e-9, atol=1e-11
+        )
+        assert result_message(sol)[0]
+        last = jax.tree.map(lambda a: a[-1:], sol.ys)
+        s_flex, x = rh.stresslet_series(model, last)
+        rigid = response(x[0])
+        errs.append(
+            float(jnp.max(jnp.abs(s_flex[0] - rigid.stresslet)) / jnp.max(jnp.abs(rigid.stresslet)))
+        )
+    assert errs[1] < errs[0] / 5 and errs[1] < 5e-3, errs
+
+
+def test_classification_rigid_vs_flexible_and_vmapped_sweep():
+    """A stiff chain rotates rigidly, a very flexible one (same N, free drain) does not; the sweep run as one
+    vmapped program gives the loop's trajectories and classes."""
+    rows, snaps = st.run_flexible_sweep(5, "free_drain", (10.0, 300.0), verbose=False)
+    assert rows[1]["orbit_class"] == "rigid_rotation", rows[1]
+    assert rows[0]["orbit_class"] != "rigid_rotation", rows[0]
+    assert rows[0]["min_end_to_end"] < 0.95 < rows[1]["min_end_to_end"]
+    assert abs(rows[1]["period_strain"] / rows[1]["rigid_period_strain"] - 1) < 1e-2
+    batched, snaps_b = st.run_flexible_sweep(
+        5, "free_drain", (10.0, 300.0), batched=True, verbose=False
+    )
+    for a, b in zip(rows, batched, strict=True):
+        assert a["orbit_class"] == b["orbit_class"]
+        np.testing.assert_allclose(a["period_strain"], b["period_strain"], rtol=1e-6)
+    for a, b in zip(snaps, snaps_b, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_period_average_and_rotation_period_on_analytic_data():
+    """Whole-period averages of a periodic signal (off-grid window) and crossing times of a known angle."""
+    p = 7.3
+    ts = np.linspace(0.0, 40.0, 801)
+    f = 1.5 + np.sin(2 * np.pi * ts / p) + 0.3 * np.cos(4 * np.pi * ts / p)
+    avg = rh.period_average(jnp.asarray(ts), jnp.asarray(f), 1.234, p)
+    np.testing.assert_allclose(avg, 1.5, atol=1e-7)
+    assert np.isnan(float(rh.period_average(jnp.asarray(ts), jnp.asarray(f), 35.0, p)))
+    # Jeffery angle: tan φ = −tan(ωt)/r_e, unwrapped; its period is 2π/ω = 2π(r_e + 1/r_e)/γ̇
+    re = 3.0
+    w = re / (re**2 + 1)
+    tt = np.linspace(0.0, 50.0, 1001)
+    phi = np.unwrap(np.arctan2(-np.sin(w * tt) / re, np.cos(w * tt)))
+    np.testing.assert_allclose(rh.rotation_period(tt, phi), 2 * np.pi / w, rtol=1e-7)
+    np.testing.assert_allclose(rh.aspect_ratio_from_period(2 * np.pi / w), re, rtol=1e-12)
+
+
+def test_orbit_constant_is_conserved_on_jeffery_orbits():
+    """C = tanθ (r_e² sin²φ + cos²φ)^½ / r_e is constant along an analytic Jeffery orbit (1e-12)."""
+    re, c = 4.0, 0.7
+    w = re / (re**2 + 1)
+    t = np.linspace(0.0, 30.0, 50)
+    phi = np.arctan2(-np.sin(w * t) / re, np.cos(w * t))
+    theta = np.arctan(c * re / np.sqrt(re**2 * np.sin(phi) ** 2 + np.cos(phi) ** 2))
+    p = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
+    np.testing.assert_allclose(rh.orbit_constant(jnp.asarray(p), re), c, rtol=1e-12)
+    np.testing.assert_allclose(rh.orbit_constant(jnp.asarray(3.0 * p[:1]), re), c, rtol=1e-12)
+
+
+def test_study_rigid_quick_writes_table(tmp_path):
+    """`study_rigid(quick=True)` writes rigid.csv with the required columns and rigid.png."""
+    rows = st.study_rigid(tmp_path, quick=True, verbose=False)
+    with open(tmp_path / "rigid.csv") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == len(rows) == 3 * len(st.RIGID_N_QUICK)
+    for col in (
+        "n_beads",
+        "hydrodynamics",
+        "period_strain",
+        "intrinsic_viscosity",
+        "effective_aspect_ratio",
+        "n1",
+        "n2",
+    ):
+        assert col in table[0]
+    assert {r["hydrodynamics"] for r in table} == {"free_drain", "ft", "fts"}
+    assert max(abs(float(r["n1"])) for r in table) < 1e-8
+    assert (tmp_path / "rigid.png").stat().st_size > 10_000
