@@ -572,20 +572,30 @@ def _plot_flexible(rows, snaps, path):
     ax[1, 0].axhline(0, color="k", lw=0.8)
     ax[1, 0].set_ylabel(r"$\langle[N_1]\rangle$ over the first revolution")
     ax[1, 0].legend(fontsize=8)
-    # most-bent shapes
+    # most-bent shapes: one row per (N, level), one column per E*
     a = ax[1, 1]
-    off = 0.0
-    for (n, lvl, e), x in sorted(snaps.items()):
-        if x is None:
-            continue
-        xc = x - x.mean(0)
-        c = _LEVEL_STYLE[lvl][0]
-        a.plot(xc[:, 0] + off, xc[:, 1], "-o", ms=2, color=c, lw=1)
-        a.annotate(f"N={n} {lvl}\nE*={e:g}", (off, 1.25 * n * BEAD_RADIUS), fontsize=6, ha="center")
-        off += 2.4 * n * BEAD_RADIUS
+    nmax = max(k[0] for k in keys)
+    dx, dy = 2.3 * nmax * BEAD_RADIUS, 1.5 * nmax * BEAD_RADIUS
+    cols = sorted({e for (_, _, e) in snaps})
+    for j, (n, lvl) in enumerate(keys):
+        for (nn, ll, e), x in snaps.items():
+            if (nn, ll) != (n, lvl) or x is None:
+                continue
+            xc = np.asarray(x) - np.asarray(x).mean(0)
+            a.plot(xc[:, 0] + cols.index(e) * dx, xc[:, 1] + j * dy, "-o", ms=1.5, lw=1,
+                   color=_LEVEL_STYLE[lvl][0])
+        a.annotate(f"N={n} {lvl}", (-0.6 * dx, j * dy), fontsize=7, ha="right", va="center")
+    for c, e in enumerate(cols):
+        a.annotate(f"E*={e:g}", (c * dx, (len(keys) - 0.45) * dy), fontsize=7, ha="center")
+    a.set_xlim(-1.6 * dx, (len(cols) - 0.4) * dx)
+    a.set_ylim(-0.6 * dy, (len(keys) - 0.2) * dy)
     a.set_aspect("equal")
-    a.set_title("Most bent shape of each run (min end-to-end)")
+    a.set_title("Most bent shape of each run (min end-to-end distance)")
     a.axis("off")
+    for b in (ax[0, 0], ax[0, 1], ax[1, 0]):
+        import matplotlib.ticker as mticker
+
+        b.xaxis.set_minor_formatter(mticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
