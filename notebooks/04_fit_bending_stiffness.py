@@ -30,6 +30,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import os  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -70,7 +72,7 @@ def scene(bend_stiffness):
 true_scene = scene(TRUE_KB)
 model, y0, save_times, options = jf.build(true_scene)
 solution = jf.simulate(model, y0, save_times, **options)
-rng = np.random.default_rng(1)
+rng = np.random.default_rng(0)
 observed = np.asarray(solution.ys.positions[-1]) + NOISE * rng.standard_normal((6, 3))
 print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_steps))
 
@@ -98,8 +100,10 @@ print(result.summary())
 # %%
 noise = observed - np.asarray(solution.ys.positions[-1])
 drawn = np.mean((noise - noise.mean(axis=0)) ** 2)
-print(f"final loss {result.final_loss:.3e}  vs  mean square of the drawn noise {drawn:.3e}  "
-      f"(sigma^2 (1 - 1/N) = {NOISE**2 * 5 / 6:.3e})")
+print(
+    f"final loss {result.final_loss:.3e}  vs  mean square of the drawn noise {drawn:.3e}  "
+    f"(sigma^2 (1 - 1/N) = {NOISE**2 * 5 / 6:.3e})"
+)
 print(f"fitted k_b = {result.values['bend_stiffness']:.3f}   (true {TRUE_KB}, start {3 * TRUE_KB})")
 
 # %% [markdown]
@@ -124,6 +128,8 @@ ax1.loglog(result.parameter_history[:, 0], result.loss_history, "o-", ms=4, labe
 ax1.axvline(TRUE_KB, color="k", ls=":", label="true $k_b$")
 ax1.axhline(drawn, color="C3", ls="--", lw=1, label="noise drawn")
 ax1.set(xlabel=r"$k_b$ [$\eta\dot\gamma a^3$]", ylabel="loss [$a^2$]", title="final-shape loss")
+ax1.set_xticks([5, 10, 20, 40, 80], labels=["5", "10", "20", "40", "80"], minor=False)
+ax1.xaxis.set_minor_locator(plt.NullLocator())
 ax1.legend(fontsize=8)
 
 ax2.semilogy(result.loss_history, "o-", ms=4, label="loss")
@@ -142,9 +148,14 @@ for x, style, label in ((first_guess, "s--", "start ($k_b$ = 60)"), (fitted, "o-
     c = x - x.mean(axis=0)
     ax3.plot(c[:, 0], c[:, 1], style, ms=5, label=label)
 ax3.plot(target[:, 0], target[:, 1], "kx", ms=8, label="observed")
-ax3.set(xlabel="x [a]", ylabel="y [a]", title="shape at t = 6 (centroid removed)", aspect="equal")
-ax3.legend(fontsize=8)
+ax3.set(xlabel="x [a]", ylabel="y [a]", title="shape at t = 6 (centroid removed)")
+ax3.set_aspect("equal", adjustable="datalim")
+ax3.legend(fontsize=8, loc="upper center")
 fig.tight_layout()
+# where the figure is written (the notebook tests point it at a temporary folder)
+OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
+os.makedirs(OUT, exist_ok=True)
+fig.savefig(os.path.join(OUT, "fit_bending_stiffness.png"), dpi=100)
 
 # %% [markdown]
 # The fitted scene carries the fitted value, ready to run or save (`jaxfiber run`); `result.save("fit.h5")`

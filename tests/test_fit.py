@@ -260,8 +260,44 @@ def test_fit_command_line(bend_fit, target, tmp_path, capsys):
         ]
     )
     assert _fit.run_fit_command(args) == 1  # 3 Adam steps do not converge: exit status 1
-    assert "bend_stiffness" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "bend_stiffness" in captured.out
+    progress = [line for line in captured.err.splitlines() if line.startswith("fit [")]
+    assert (
+        len(progress) == 4
+        and "loss" in progress[-1]
+        and "|grad|" in progress[-1]
+        and "k_b=" in progress[-1]
+    )
     assert read_fit(out)["attrs"]["iterations"] == 3
+
+
+def test_fit_accepts_a_build_tuple(bend_fit, target):
+    built = build(helix_scene(**{**TRUE, "bend_stiffness": 30.0}))
+    result = _fit.fit(built, target, ("k_b",), optimizer="adam", max_iterations=2, progress=False)
+    assert result.scene is None and result.iterations == 2
+    assert float(result.model.energies[1].stiffness) == pytest.approx(
+        result.values["bend_stiffness"]
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("loss", ["final_shape", "end_to_end", "curvature"])
+def test_fit_recovers_bend_stiffness_with_shape_measures(target, loss):
+    start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
+    result = _fit.fit(
+        start,
+        target,
+        ("k_b",),
+        loss=loss,
+        optimizer="lbfgs",
+        tolerance=FIT_TOLERANCE,
+        max_iterations=40,
+        progress=False,
+    )
+    assert result.values["bend_stiffness"] == pytest.approx(
+        TRUE["bend_stiffness"], rel=RECOVERY_RTOL
+    )
 
 
 # ----------------------------------------------------------------------------------------------------------
