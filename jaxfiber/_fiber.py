@@ -345,9 +345,8 @@ def non_slip_tangents(positions, orientations):
     rhat = r / np.linalg.norm(r, axis=1, keepdims=True)
     out = []
     for b in range(len(r)):
-        rot = np.asarray(rotate(jnp.asarray(mids[b]), jnp.eye(3)))  # columns? rows: rotated basis vectors
-        m = rot.T  # matrix R with R @ v_body = v_lab
-        d_body = m.T @ rhat[b]
+        rotated = np.asarray(rotate(jnp.asarray(mids[b]), jnp.eye(3)))  # row i = R e_i, i.e. Rᵀ
+        d_body = rotated @ rhat[b]  # Rᵀ r̂: the rest bond direction in the mid-frame
         e = _frame_along(d_body)
         out.append(np.stack([e[:, 0], e[:, 1]]))
     return np.stack(out)
