@@ -29,6 +29,14 @@ from ._fiber import (
     helix_positions as helix_positions,
     straight_positions as straight_positions,
 )
+from ._fit import (
+    FitResult as FitResult,
+    end_to_end_distance as end_to_end_distance,
+    fit as fit,
+    load_target as load_target,
+    mean_curvature as mean_curvature,
+    trajectory_loss as trajectory_loss,
+)
 from ._flow import (
     LinearFlow as LinearFlow,
     planar_extension as planar_extension,
@@ -48,9 +56,23 @@ from ._hydro import (
     rigid_body_response as rigid_body_response,
     solve_mobility as solve_mobility,
 )
-from ._integrate import SOLVERS as SOLVERS, Solution as Solution, simulate as simulate
-from ._io import read_output as read_output
+from ._integrate import ADJOINTS as ADJOINTS, SOLVERS as SOLVERS, Solution as Solution, simulate as simulate
+from ._io import read_fit as read_fit, read_output as read_output, read_sweep as read_sweep
 from ._plot import plot_output as plot_output
+from ._rheology import (
+    classify_orbit as classify_orbit,
+    cox_aspect_ratio as cox_aspect_ratio,
+    crossing_times as crossing_times,
+    intrinsic_quantities as intrinsic_quantities,
+    jeffery_period as jeffery_period,
+    orbit_constant as orbit_constant,
+    particle_stresslet as particle_stresslet,
+    period_average as period_average,
+    rotation_angle as rotation_angle,
+    rotation_period as rotation_period,
+    shape_measures as shape_measures,
+    trajectory_rheology as trajectory_rheology,
+)
 from ._run import RunResult as RunResult, run_scene as run_scene
 from ._scene import (
     Scene as Scene,
@@ -60,6 +82,12 @@ from ._scene import (
     scene_from_dict as scene_from_dict,
 )
 from ._scene_keys import SCENE_KEYS as SCENE_KEYS
+from ._study import (
+    study_flexible as study_flexible,
+    study_rigid as study_rigid,
+    study_stiff_limit as study_stiff_limit,
+)
+from ._sweep import SweepResult as SweepResult, sweep as sweep, sweep_dask as sweep_dask
 
 try:
     __version__ = importlib.metadata.version("jaxfiber")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._energy import BodyForce, Bending, ExcludedVolume, Stretching, Torsion
+from ._energy import Bending, BodyForce, ExcludedVolume, Stretching, Torsion
 from ._fiber import (
     FiberState,
     FlexibleFiber,

@@ -3,6 +3,9 @@
     jaxfiber run [SCENE] [-o OUT.h5] [--resume] [--force] [--quiet]
     jaxfiber plot OUT.h5 [-o FIG.png]
     jaxfiber scene --show-default | --keys | --list
+    jaxfiber study {rigid,flexible,stiff-limit,all} [--out DIR] [--quick]
+    jaxfiber fit SCENE --target TARGET.h5 [--params k_b,k_t] [-o FIT.h5] ...
+    jaxfiber sweep SCENE --vary KEY=V1,V2,... [--vary ...] [-o SWEEP.h5] ...
 
 This entry point is the one place outside tests and notebooks that changes JAX's configuration: it
 enables float64, which simulations need (see the package docstring). Errors print one line and exit
@@ -21,7 +24,7 @@ EXIT_INTERRUPTED = 130
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxfiber", description="Bead-chain fibers in Stokes flow.")
-    sub = p.add_subparsers(dest="command", required=True, metavar="{run,plot,scene}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{run,plot,scene,study,fit,sweep}")
 
     run = sub.add_parser("run", help="simulate a scene and write an HDF5 trajectory")
     run.add_argument(
@@ -30,9 +33,7 @@ def _parser() -> argparse.ArgumentParser:
         help="scene TOML file or bundled scene name (default: the default scene)",
     )
     run.add_argument("-o", "--output", help="HDF5 output file (default: the scene's output.path)")
-    run.add_argument(
-        "--resume", action="store_true", help="continue an interrupted run in the output file"
-    )
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run in the output file")
     run.add_argument("--force", action="store_true", help="overwrite an existing output file")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
 
@@ -43,10 +44,16 @@ def _parser() -> argparse.ArgumentParser:
     scene = sub.add_parser("scene", help="show the default scene or the table of scene keys")
     what = scene.add_mutually_exclusive_group(required=True)
     what.add_argument("--show-default", action="store_true", help="print the default scene as TOML")
-    what.add_argument(
-        "--keys", action="store_true", help="print every scene key with its unit and default"
-    )
+    what.add_argument("--keys", action="store_true", help="print every scene key with its unit and default")
     what.add_argument("--list", action="store_true", help="list the bundled scenes")
+
+    from ._fit import add_fit_parser
+    from ._study import add_study_parser
+    from ._sweep import add_sweep_parser
+
+    add_study_parser(sub)
+    add_fit_parser(sub)
+    add_sweep_parser(sub)
     return p
 
 
@@ -55,9 +62,7 @@ def _run(args) -> int:
     from ._scene import default_scene, load_scene
 
     scene = load_scene(args.scene) if args.scene else default_scene()
-    result = run_scene(
-        scene, args.output, resume=args.resume, force=args.force, progress=not args.quiet
-    )
+    result = run_scene(scene, args.output, resume=args.resume, force=args.force, progress=not args.quiet)
     if not result.ok:
         print(f"jaxfiber: run {result.status}", file=sys.stderr)
         return EXIT_FAILED_RUN
@@ -88,16 +93,35 @@ def _scene(args) -> int:
     return 0
 
 
+def _study(args) -> int:
+    from ._study import run_study_command
+
+    return run_study_command(args)
+
+
+def _fit(args) -> int:
+    from ._fit import run_fit_command
+
+    return run_fit_command(args)
+
+
+def _sweep(args) -> int:
+    from ._sweep import run_sweep_command
+
+    return run_sweep_command(args)
+
+
+COMMANDS = {"run": _run, "plot": _plot, "scene": _scene, "study": _study, "fit": _fit, "sweep": _sweep}
+
+
 def main(argv=None) -> int:
     """Entry point of the `jaxfiber` command; returns the exit status."""
     args = _parser().parse_args(argv)
     import jax
 
-    jax.config.update(
-        "jax_enable_x64", True
-    )  # simulations need float64; the library itself never does this
+    jax.config.update("jax_enable_x64", True)  # simulations need float64; the library itself never does this
     try:
-        return {"run": _run, "plot": _plot, "scene": _scene}[args.command](args)
+        return COMMANDS[args.command](args)
     except KeyboardInterrupt:
         print(
             "jaxfiber: interrupted; continue with `jaxfiber run SCENE -o OUT.h5 --resume`",

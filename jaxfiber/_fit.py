@@ -446,8 +446,8 @@ class FitResult:
         )
 
     def save(self, path, *, force: bool = False):
-        """Write the history, fitted values and fitted scene (TOML attribute) to HDF5 (see `_fit_io.write_fit`)."""
-        from ._fit_io import write_fit
+        """Write the history, fitted values and fitted scene (TOML attribute) to HDF5 (see `_io.write_fit`)."""
+        from ._io import write_fit
 
         write_fit(self, path, force=force)
 

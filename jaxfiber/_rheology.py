@@ -127,9 +127,7 @@ def stresslet_series(model, states, *, batch_size: int | None = 64):
     raise TypeError(f"Expected a FlexibleFiber or RigidFiber, got {type(model).__name__}.")
 
 
-def trajectory_rheology(
-    model, ts, states, *, shear_rate=None, t_start=None, batch_size: int | None = 64
-):
+def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, batch_size: int | None = 64):
     r"""Stress series and period averages of a saved trajectory in simple shear (what a run summary prints).
 
     Args:
@@ -163,6 +161,65 @@ def trajectory_rheology(
     out["n_periods"] = int(m)
     for k in ("intrinsic_viscosity", "n1", "n2"):
         out["mean_" + k] = float(period_average(ts, out[k], t0, period)) if m >= 1 else float("nan")
+    return out
+
+
+def saved_rheology_rows(positions, hydrodynamic_forces, bead_stresslets, *, viscosity, bead_radius, shear_rate):
+    r"""Rheology datasets of a run's saved states, on the host (NumPy: no compilation).
+
+    Args:
+        positions, hydrodynamic_forces: `(T, N, 3)` (length, force). bead_stresslets: `(T, N, 3, 3)` (force·length).
+        viscosity: $\eta$ (force·time/length²). bead_radius: $a$ (length).
+        shear_rate: $\dot\gamma = L_{xy}$ (1/time); with 0 only the particle stresslet is returned (the
+            intrinsic quantities refer to simple shear).
+
+    Returns:
+        dict of NumPy arrays: `"particle_stresslet"` `(T, 3, 3)` and, for $\dot\gamma \ne 0$,
+        `"intrinsic_viscosity"`, `"n1"`, `"n2"` `(T,)` (dimensionless, per bead volume $V_p$).
+    """
+    x = np.asarray(positions, float)
+    rel = x - x.mean(axis=-2, keepdims=True)
+    d = np.einsum("...ni,...nj->...ij", rel, np.asarray(hydrodynamic_forces, float))
+    d = 0.5 * (d + np.swapaxes(d, -1, -2))
+    d = d - np.trace(d, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) / 3.0
+    s = np.asarray(bead_stresslets, float).sum(axis=-3) + d
+    out = {"particle_stresslet": s}
+    if float(shear_rate) != 0.0:
+        scale = float(viscosity) * float(shear_rate) * x.shape[-2] * 4.0 / 3.0 * np.pi * float(bead_radius) ** 3
+        out["intrinsic_viscosity"] = s[..., 0, 1] / scale
+        out["n1"] = (s[..., 0, 0] - s[..., 1, 1]) / scale
+        out["n2"] = (s[..., 1, 1] - s[..., 2, 2]) / scale
+    return out
+
+
+def continued_angle(positions, previous=None):
+    """In-plane end-to-end angle (rad) of `(T, N, 3)` saves, unwrapped and continuing `previous` (the last
+    stored angle, or `None`), so that a run written segment by segment has one continuous angle (NumPy)."""
+    x = np.asarray(positions, float)
+    p = x[..., -1, :] - x[..., 0, :]
+    raw = np.arctan2(p[..., 1], p[..., 0])
+    if previous is None:
+        return np.unwrap(raw)
+    return np.unwrap(np.concatenate([[float(previous)], raw]))[1:]
+
+
+def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
+    """Rotation period from the angle and averages over whole periods of each series (host side).
+
+    Args:
+        ts: `(T,)` save times. angle: `(T,)` unwrapped in-plane angle (rad). series: name → `(T,)` values.
+
+    Returns:
+        `{"period", "n_periods", "mean_<name>"...}`: the first full revolution after `t_start` (NaN if none),
+        the number of whole periods in the saves and the average over them (NaN without one).
+    """
+    ts = np.asarray(ts, float)
+    t0 = float(ts[0]) if t_start is None else float(t_start)
+    period = rotation_period(ts, angle, t_start=t0) if ts.size > 1 else float("nan")
+    m = int(np.floor((ts[-1] - t0) / period * (1 + 1e-12))) if np.isfinite(period) else 0
+    out = {"period": period, "n_periods": m}
+    for k, v in series.items():
+        out["mean_" + k] = float(period_average(ts, np.asarray(v, float), t0, period)) if m >= 1 else float("nan")
     return out
 
 
@@ -272,9 +329,7 @@ def _integral_to(ts, values, cum, d, t):
     h10 = s**2 / 2 - 2 * s**3 / 3 + s**4 / 4
     h01 = s**3 - s**4 / 2
     h11 = -(s**3) / 3 + s**4 / 4
-    return cum[k] + h * (
-        values[k] * h00 + h * d[k] * h10 + values[k + 1] * h01 + h * d[k + 1] * h11
-    )
+    return cum[k] + h * (values[k] * h00 + h * d[k] * h10 + values[k + 1] * h01 + h * d[k + 1] * h11)
 
 
 def period_average(ts, values, t_start, period, n_periods=None):
@@ -297,9 +352,7 @@ def period_average(ts, values, t_start, period, n_periods=None):
         m = jnp.asarray(n_periods, ts.dtype)
     cum, d = _cumulative_hermite(ts, values)
     t1 = t_start + m * period
-    total = _integral_to(ts, values, cum, d, t1) - _integral_to(
-        ts, values, cum, d, jnp.asarray(t_start, ts.dtype)
-    )
+    total = _integral_to(ts, values, cum, d, t1) - _integral_to(ts, values, cum, d, jnp.asarray(t_start, ts.dtype))
     ok = (m >= 1) & (t1 <= ts[-1] * (1 + 1e-12)) & (t_start >= ts[0])
     return jnp.where(ok, total / jnp.where(ok, m * period, 1.0), jnp.nan)
 
@@ -368,9 +421,7 @@ def free_drain_tumbling_viscosity(n_beads, einstein=True):
 def _in_plane_rotation(phi, dtype):
     c, s = jnp.cos(phi), jnp.sin(phi)
     z, o = jnp.zeros_like(c), jnp.ones_like(c)
-    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])]).astype(
-        dtype
-    )
+    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])]).astype(dtype)
 
 
 def rigid_in_plane_orbit(
@@ -408,15 +459,11 @@ def rigid_in_plane_orbit(
     x = jnp.asarray(body_positions)
     x = x - jnp.mean(x, axis=0)
     level = as_hydrodynamics(hydrodynamics)
-    return _rigid_orbit(
-        x, bead_radius, viscosity, shear_rate, level, n_angles, half_turn_symmetric, batch_size
-    )
+    return _rigid_orbit(x, bead_radius, viscosity, shear_rate, level, n_angles, half_turn_symmetric, batch_size)
 
 
 @eqx.filter_jit
-def _rigid_orbit(
-    x, bead_radius, viscosity, shear_rate, level, n_angles, half_turn_symmetric, batch_size
-):
+def _rigid_orbit(x, bead_radius, viscosity, shear_rate, level, n_angles, half_turn_symmetric, batch_size):
     dtype = x.dtype
     a = jnp.asarray(bead_radius, dtype)
     eta = jnp.asarray(viscosity, dtype)

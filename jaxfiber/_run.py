@@ -24,6 +24,7 @@ import numpy as np
 from ._fiber import FiberState, RigidFiber, RigidState
 from ._integrate import last_finite_index, result_message, simulate
 from ._io import TrajectoryFile, package_versions
+from ._rheology import continued_angle, period_summary, saved_rheology_rows
 from ._scene import Scene, build, scene_from_toml
 
 UNITS = {
@@ -42,6 +43,11 @@ UNITS = {
     "hydrodynamic_torques": "force·length",
     "stresslets": "force·length",
     "stresslet": "force·length",
+    "particle_stresslet": "force·length",
+    "intrinsic_viscosity": "1 ([η] = S_xy/(η γ̇ V_p), V_p = N·4/3·π a³)",
+    "n1": "1 ([N1] = (S_xx − S_yy)/(η γ̇ V_p))",
+    "n2": "1 ([N2] = (S_yy − S_zz)/(η γ̇ V_p))",
+    "angle": "rad (in-plane angle of x_N − x_1 from the flow axis, unwrapped)",
 }
 
 
@@ -85,6 +91,50 @@ def _diagnostics(model, ys):
     out.update({f"forces/{k}": v for k, v in d.forces.items()})
     out.update({f"torques/{k}": v for k, v in d.torques.items()})
     return out
+
+
+def _shear_rate(model) -> float:
+    return 0.0 if model.flow is None else float(model.flow.velocity_gradient[0, 1])
+
+
+def _rheology_rows(model, rows: dict, previous_angle) -> dict:
+    """Particle stresslet, [η], [N1], [N2] and the continued end-to-end angle of appended rows (host)."""
+    out = saved_rheology_rows(
+        rows["positions"],
+        rows["hydrodynamic_forces"],
+        rows["stresslets"],
+        viscosity=model.viscosity,
+        bead_radius=model.bead_radius,
+        shear_rate=_shear_rate(model),
+    )
+    out["angle"] = continued_angle(rows["positions"], previous_angle)
+    return out
+
+
+def _rheology_summary(f: TrajectoryFile) -> dict | None:
+    """Rotation period and whole-period averages from the file's series (None without a shear flow)."""
+    if len(f) < 2 or "intrinsic_viscosity" not in f.dataset_names():
+        return None
+    n = len(f)
+    ts = f.column("time", n)
+    series = {k: f.column(k, n) for k in ("intrinsic_viscosity", "n1", "n2")}
+    return period_summary(ts, f.column("angle", n), series)
+
+
+def format_rheology(r: dict | None) -> str:
+    """Summary lines for a run's rheology (`RunResult.rheology`)."""
+    if r is None:
+        return "  rheology: none (no simple-shear component, L_xy = 0)"
+    if r["n_periods"] < 1:
+        return (
+            "  rheology: no full revolution in the run, so no period average "
+            "(series intrinsic_viscosity, n1, n2 are in the file)"
+        )
+    return (
+        f"  rotation period T = {r['period']:.6g} (γ̇T = {r['period'] * r['shear_rate']:.6g}); over "
+        f"{r['n_periods']} period(s): <[η]> = {r['mean_intrinsic_viscosity']:.6g}, "
+        f"<[N1]> = {r['mean_n1']:.6g}, <[N2]> = {r['mean_n2']:.6g}"
+    )
 
 
 def _row(tree, index):
@@ -176,6 +226,9 @@ class RunResult:
         steps, rejected_steps: solver steps, summed over all runs of this file (a resume after a
             crash counts again the steps of the segment it repeats).
         segments: output segments integrated by this call.
+        rheology: `None` without shear (L_xy = 0); else `{"period", "n_periods",
+            "mean_intrinsic_viscosity", "mean_n1", "mean_n2", "shear_rate"}` from the saved series
+            (time, 1, 1, 1, 1/time; NaN where the run holds no full revolution).
     """
 
     scene: Scene
@@ -188,6 +241,7 @@ class RunResult:
     steps: int
     rejected_steps: int
     segments: int
+    rheology: dict | None = None
 
     def summary(self) -> str:
         s = self.scene
@@ -201,8 +255,8 @@ class RunResult:
                 f"solver {s['integrator.solver']}",
                 f"  simulated t = 0 → {self.t_end:g} of {s['time.duration']:g} "
                 f"({self.n_saved} saved states, {self.segments} segments this run)",
-                f"  wall time {self.wall_time:.1f} s, solver steps {self.steps} "
-                f"({self.rejected_steps} rejected)",
+                f"  wall time {self.wall_time:.1f} s, solver steps {self.steps} ({self.rejected_steps} rejected)",
+                format_rheology(self.rheology),
                 f"  output {self.path}",
                 f"  status {self.status}",
             ]
@@ -221,9 +275,7 @@ def _check_resumable(f: TrajectoryFile, scene: Scene, path: str, dtype):
         )
     status = str(attrs.get("status", ""))
     if status.startswith("failed"):
-        raise ValueError(
-            f"Cannot resume {path!r}: that run {status}. Fix the scene and start over with --force."
-        )
+        raise ValueError(f"Cannot resume {path!r}: that run {status}. Fix the scene and start over with --force.")
     if attrs.get("dtype") != jnp.dtype(dtype).name:
         raise ValueError(
             f"Cannot resume {path!r}: it was computed in {attrs.get('dtype')}, this session "
@@ -264,13 +316,9 @@ def run_scene(
         ValueError: `resume` with a different scene, a failed run, or both `resume` and `force`.
     """
     if not isinstance(scene, Scene):
-        raise TypeError(
-            f"`scene` must be a Scene (see load_scene / default_scene), got {type(scene).__name__}."
-        )
+        raise TypeError(f"`scene` must be a Scene (see load_scene / default_scene), got {type(scene).__name__}.")
     if resume and force:
-        raise ValueError(
-            "`resume` and `force` exclude each other: resume continues the file, force replaces it."
-        )
+        raise ValueError("`resume` and `force` exclude each other: resume continues the file, force replaces it.")
     path = os.fspath(output if output is not None else scene["output.path"])
     scene = scene.with_value("output.path", path)
     started = time.perf_counter()
@@ -320,18 +368,14 @@ def run_scene(
         )
         f = TrajectoryFile.create(path, attrs, chunk=per, force=force)
         j0 = 0
-    bar = _Progress(
-        float(save_times[-1]), float(save_times[min(j0 * per, last)]), progress and j0 < n_segments
-    )
+    bar = _Progress(float(save_times[-1]), float(save_times[min(j0 * per, last)]), progress and j0 < n_segments)
     status, done = "running", 0
     f.set_attrs(status=status)
+    names = set(f.dataset_names())
     try:
         for j in range(j0, n_segments):
             if max_segments is not None and done >= max_segments:
-                status = (
-                    f"incomplete: stopped after {done} segments at t = {save_times[j * per]:g}; "
-                    "resume to continue"
-                )
+                status = f"incomplete: stopped after {done} segments at t = {save_times[j * per]:g}; resume to continue"
                 break
             lo = j * per
             ts = save_times[np.minimum(lo + np.arange(per + 1), last)]
@@ -346,10 +390,10 @@ def run_scene(
                 host = jax.tree.map(np.asarray, sol.ys)  # one transfer per segment
                 if k >= first:
                     ys = _first_rows(host, k)
-                    rows = {
-                        name: np.asarray(a)[first : k + 1]
-                        for name, a in _diagnostics(model, ys).items()
-                    }
+                    rows = {name: np.asarray(a)[first : k + 1] for name, a in _diagnostics(model, ys).items()}
+                    prev = f.row("angle", len(f) - 1) if len(f) and "angle" in names else None
+                    rows.update(_rheology_rows(model, rows, prev))
+                    names.add("angle")
                     rows["time"] = ts[first : k + 1]
                     f.append(rows, units={name: _unit_of(name) for name in rows})
                 if ok:
@@ -371,9 +415,7 @@ def run_scene(
         else:
             status = "successful"
     except KeyboardInterrupt:
-        status = (
-            f"interrupted at t = {save_times[len(f) - 1] if len(f) else 0:g}; resume to continue"
-        )
+        status = f"interrupted at t = {save_times[len(f) - 1] if len(f) else 0:g}; resume to continue"
         raise
     except Exception as e:  # a bug or an I/O error: the file says so, and the error propagates
         status = f"failed: {type(e).__name__}: {e}"
@@ -382,6 +424,17 @@ def run_scene(
         bar.close()
         wall = time.perf_counter() - started
         n_saved = len(f)
+        try:
+            rheology = _rheology_summary(f)
+        except Exception:  # a summary must never lose the file's status
+            rheology = None
+        if rheology is not None:
+            rheology["shear_rate"] = _shear_rate(model)
+            f.set_attrs(
+                rotation_period=rheology["period"],
+                n_periods=rheology["n_periods"],
+                **{k: rheology[k] for k in rheology if k.startswith("mean_")},
+            )
         f.set_attrs(
             status=status,
             wall_time=prev_wall + wall,
@@ -402,6 +455,7 @@ def run_scene(
         steps=steps,
         rejected_steps=rejected,
         segments=done,
+        rheology=rheology,
     )
     if progress:
         print(result.summary(), flush=True)

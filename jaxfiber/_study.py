@@ -140,9 +140,7 @@ def _rigid_period(n, level, n_angles=64):
 # Rigid study
 
 
-def study_rigid(
-    out_dir, quick: bool = False, *, n_beads=None, levels=LEVELS, n_angles=None, verbose=True
-):
+def study_rigid(out_dir, quick: bool = False, *, n_beads=None, levels=LEVELS, n_angles=None, verbose=True):
     r"""Rigid straight chains of touching beads tumbling in the shear plane at each level (exact quadrature).
 
     For each (N, level) one compiled program evaluates the rigid-body response at `n_angles` orientations
@@ -160,15 +158,7 @@ def study_rigid(
             # trapezoid error ~ exp(−2M Im φ*), Im φ* ≈ acosh(1/B)/2 ≈ 1/(2 r_e): 512 angles give < 1e-12 to N = 30
             m = n_angles or (128 if n <= 5 else 256 if n <= 10 else 512)
             t = time.perf_counter()
-            o = rh.rigid_in_plane_orbit(
-                straight_positions(n, 2 * BEAD_RADIUS),
-                bead_radius=BEAD_RADIUS,
-                viscosity=VISCOSITY,
-                shear_rate=SHEAR_RATE,
-                hydrodynamics=level,
-                n_angles=m,
-            )
-            o = jax.tree.map(np.asarray, o)
+            o = jax.tree.map(np.asarray, _rigid_period(n, level, n_angles=m)[2])
             re_fd = float(rh.free_drain_aspect_ratio(n))
             re_cox = float(rh.cox_aspect_ratio(n))
             row = {
@@ -184,9 +174,7 @@ def study_rigid(
                 "re_cox": re_cox,
                 "period_strain_jeffery_free_drain": float(rh.jeffery_period(re_fd)),
                 "period_strain_jeffery_cox": float(rh.jeffery_period(re_cox)),
-                "intrinsic_viscosity_free_drain_closed_form": float(
-                    rh.free_drain_tumbling_viscosity(n, einstein=True)
-                ),
+                "intrinsic_viscosity_free_drain_closed_form": float(rh.free_drain_tumbling_viscosity(n, einstein=True)),
                 "n_angles": m,
                 "seconds": time.perf_counter() - t,
             }
@@ -304,9 +292,7 @@ def simulate_sweep(rest_positions, level, stiffnesses, y0, save_times, *, batche
         t = time.perf_counter()
         sols = jax.block_until_ready(eqx.filter_vmap(one)(es))
         dt = (time.perf_counter() - t) / len(stiffnesses)
-        return [jax.tree.map(lambda a, i=i: a[i], sols) for i in range(len(stiffnesses))], [
-            dt
-        ] * len(stiffnesses)
+        return [jax.tree.map(lambda a, i=i: a[i], sols) for i in range(len(stiffnesses))], [dt] * len(stiffnesses)
     out, secs = [], []
     for e in stiffnesses:
         t = time.perf_counter()
@@ -330,9 +316,7 @@ def _flexible_row(n, level, e, sol, rest, seconds, rigid, batched):
     if r["n_periods"] < 1:  # no full revolution: average over the whole run instead (flagged)
         window = "whole_run"
         for k in ("intrinsic_viscosity", "n1", "n2"):
-            r["mean_" + k] = float(
-                rh.period_average(ts[:last], r[k], ts[0], ts[last - 1] - ts[0], 1)
-            )
+            r["mean_" + k] = float(rh.period_average(ts[:last], r[k], ts[0], ts[last - 1] - ts[0], 1))
     row = {
         "n_beads": n,
         "hydrodynamics": level,
@@ -367,9 +351,7 @@ def run_flexible_sweep(n, level, stiffnesses, *, rotations=1.0, batched=False, v
     rest, y0 = perturbed_initial_state(n)
     t1 = 1.15 * rotations * rigid[0] / SHEAR_RATE
     ts = jnp.linspace(0.0, t1, int(SAVES_PER_ROTATION * 1.15 * rotations) + 1)
-    sols, secs = simulate_sweep(
-        rest, level, stiffnesses, y0, ts, batched=batched, max_steps=4_000_000
-    )
+    sols, secs = simulate_sweep(rest, level, stiffnesses, y0, ts, batched=batched, max_steps=4_000_000)
     total = sum(secs)
     rows, snaps = [], []
     for e, sol, sec in zip(stiffnesses, sols, secs, strict=True):
@@ -417,9 +399,7 @@ def study_flexible(
     rows, snaps = [], {}
     for n, es in sweep.items():
         for level in levels:
-            r, s = run_flexible_sweep(
-                n, level, es, rotations=rotations, batched=batched, verbose=verbose
-            )
+            r, s = run_flexible_sweep(n, level, es, rotations=rotations, batched=batched, verbose=verbose)
             rows += r
             for row, snap in zip(r, s, strict=True):
                 snaps[(n, level, row["stiffness"])] = snap
@@ -508,8 +488,7 @@ def _hi_table(rows):
                 "period_ratio_fts_over_fd": fts["period_strain"] / fd["period_strain"],
                 "intrinsic_viscosity_free_drain": fd["intrinsic_viscosity"],
                 "intrinsic_viscosity_fts": fts["intrinsic_viscosity"],
-                "viscosity_ratio_fts_over_fd": fts["intrinsic_viscosity"]
-                / fd["intrinsic_viscosity"],
+                "viscosity_ratio_fts_over_fd": fts["intrinsic_viscosity"] / fd["intrinsic_viscosity"],
                 "n1_free_drain": fd["n1"],
                 "n1_fts": fts["n1"],
                 "min_end_to_end_free_drain": fd["min_end_to_end"],
@@ -558,9 +537,7 @@ def _plot_flexible(rows, snaps, path):
     for n in sorted({k[0] for k in keys}):
         fc = forgacs_mason_critical_stiffness(n)
         ax[0, 0].axvline(fc, color="0.6", lw=0.8, ls=":")
-        ax[0, 0].annotate(
-            f"FM $E^*_c$ N={n}", (fc, len(keys) - 0.5), fontsize=7, rotation=90, va="top"
-        )
+        ax[0, 0].annotate(f"FM $E^*_c$ N={n}", (fc, len(keys) - 0.5), fontsize=7, rotation=90, va="top")
     ax[0, 0].legend(fontsize=8, loc="lower right")
     ax[0, 0].set_title("Orbit class (Forgacs–Mason)")
     for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
@@ -582,8 +559,7 @@ def _plot_flexible(rows, snaps, path):
             if (nn, ll) != (n, lvl) or x is None:
                 continue
             xc = np.asarray(x) - np.asarray(x).mean(0)
-            a.plot(xc[:, 0] + cols.index(e) * dx, xc[:, 1] + j * dy, "-o", ms=1.5, lw=1,
-                   color=_LEVEL_STYLE[lvl][0])
+            a.plot(xc[:, 0] + cols.index(e) * dx, xc[:, 1] + j * dy, "-o", ms=1.5, lw=1, color=_LEVEL_STYLE[lvl][0])
         a.annotate(f"N={n} {lvl}", (-0.6 * dx, j * dy), fontsize=7, ha="right", va="center")
     for c, e in enumerate(cols):
         a.annotate(f"E*={e:g}", (c * dx, (len(keys) - 0.45) * dy), fontsize=7, ha="center")
@@ -605,9 +581,7 @@ def _plot_flexible(rows, snaps, path):
 # Stiff limit
 
 
-def study_stiff_limit(
-    out_dir, quick: bool = False, *, n_beads=None, stiffnesses=None, levels=LEVELS, verbose=True
-):
+def study_stiff_limit(out_dir, quick: bool = False, *, n_beads=None, stiffnesses=None, levels=LEVELS, verbose=True):
     r"""Flexible chain with growing $E^*$ against the rigid chain, at each level: period and ⟨[η]⟩ converge.
 
     The flexible chain starts straight (no perturbation: a straight chain stays straight by symmetry) at
@@ -676,9 +650,7 @@ def _plot_stiff(rows, path):
         if not sel:
             continue
         e = np.array([r["stiffness"] for r in sel])
-        ax[0].loglog(
-            e, [abs(r["rel_diff_period"]) for r in sel], mk + "-", color=c, label=f"{level}: period"
-        )
+        ax[0].loglog(e, [abs(r["rel_diff_period"]) for r in sel], mk + "-", color=c, label=f"{level}: period")
         ax[0].loglog(
             e,
             [abs(r["rel_diff_viscosity"]) for r in sel],
@@ -723,9 +695,7 @@ def _prefer_single_threaded_cpu():
     import jax._src.xla_bridge as xb
 
     if "XLA_FLAGS" not in os.environ and not xb.backends_are_initialized():
-        os.environ["XLA_FLAGS"] = (
-            "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-        )
+        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
 STUDIES = {"rigid": study_rigid, "flexible": study_flexible, "stiff-limit": study_stiff_limit}
@@ -733,9 +703,7 @@ STUDIES = {"rigid": study_rigid, "flexible": study_flexible, "stiff-limit": stud
 
 def add_study_parser(subparsers):
     """Add the `study` subcommand to an `argparse` subparsers object (for the `jaxfiber` CLI)."""
-    p = subparsers.add_parser(
-        "study", help="run a rheology study (rigid, flexible, stiff-limit) → CSV + PNG"
-    )
+    p = subparsers.add_parser("study", help="run a rheology study (rigid, flexible, stiff-limit) → CSV + PNG")
     _add_arguments(p)
     return p
 
@@ -759,9 +727,7 @@ def run_study_command(args) -> int:
 
 def study_main(argv=None) -> int:
     """`study_main(["rigid", "--out", DIR, "--quick"])`: enables float64 (an entry point), then runs the study."""
-    p = argparse.ArgumentParser(
-        prog="jaxfiber study", description="Rheology studies of single fibers in shear."
-    )
+    p = argparse.ArgumentParser(prog="jaxfiber study", description="Rheology studies of single fibers in shear.")
     _add_arguments(p)
     args = p.parse_args(argv)
     jax.config.update("jax_enable_x64", True)  # an entry point: simulations need float64

@@ -108,9 +108,7 @@ def expand_vary(vary: Mapping, *, zip: bool = False):
         lengths = {len(v) for v in lists}
         if len(lengths) != 1:
             shown = ", ".join(f"`{k}`: {len(v)}" for k, v in _zip(keys, lists, strict=True))
-            raise ValueError(
-                f"zip=True needs the same number of values for every key, got {shown}."
-            )
+            raise ValueError(f"zip=True needs the same number of values for every key, got {shown}.")
         members = list(_zip(*lists))
         shape = (len(members),)
     else:
@@ -197,8 +195,7 @@ def _check_compatible(scene, keys, members, builds):
             shown = ", ".join(f"{k} = {v!r}" for k, v in _zip(keys, members[j]))
             lead = f"Sweep member {j} ({shown}) changes the compiled program: {why}"
         raise ValueError(
-            lead
-            + ". A sweep runs one program, so only parameter values may vary; run separate sweeps for "
+            lead + ". A sweep runs one program, so only parameter values may vary; run separate sweeps for "
             "structural choices (effects, hydrodynamics level, number of beads, flow type quiescent, integrator)."
         )
 
@@ -262,9 +259,7 @@ def _statuses(sol, n_real: int):
         i = int(np.nonzero(codes == c)[0][0])
         member = jax.tree.map(lambda a, i=i: a[i], sol)
         ok, msg = result_message(member)
-        message[int(c)] = (
-            None if (ok or msg == MESSAGES["non_finite_state"]) else msg
-        )  # None: solver succeeded
+        message[int(c)] = None if (ok or msg == MESSAGES["non_finite_state"]) else msg  # None: solver succeeded
     status, ok = [], np.zeros(n_real, bool)
     for i in range(n_real):
         msg = message[int(codes[i])]
@@ -283,9 +278,7 @@ def _run_chunk(built: list, devices, pad_to: int) -> dict:
     _, static, _, save_times, options = padded[0]
     dynamic = _place(_stack([b[0] for b in padded]), devices, True)
     y0 = _place(_stack([b[2] for b in padded]), devices, True)
-    ts = _place(
-        jnp.asarray(save_times, dtype=jax.tree_util.tree_leaves(y0)[0].dtype), devices, False
-    )
+    ts = _place(jnp.asarray(save_times, dtype=jax.tree_util.tree_leaves(y0)[0].dtype), devices, False)
     sol = _run_batch(dynamic, static, y0, ts, options)
     sol = jax.block_until_ready(sol)
     status, ok, n_saved = _statuses(sol, n_real)
@@ -410,8 +403,8 @@ class SweepResult:
         return "\n".join(lines)
 
     def save(self, path, *, force: bool = False) -> None:
-        """Write the sweep to HDF5 (layout: `jaxfiber._fit_io`)."""
-        from ._fit_io import write_sweep
+        """Write the sweep to HDF5 (layout: `jaxfiber._io`)."""
+        from ._io import write_sweep
 
         arrays = {
             "time": self.time,
@@ -458,9 +451,7 @@ class _SweepProgress:
         self.start = time.perf_counter()
         self.done = self.members = self.failed = 0
         if enabled:
-            self.stream.write(
-                f"sweep: {n_members} members in {n_chunks} chunks; compiling the batched solve…\n"
-            )
+            self.stream.write(f"sweep: {n_members} members in {n_chunks} chunks; compiling the batched solve…\n")
             self.stream.flush()
 
     def update(self, n_members: int, n_failed: int):
@@ -492,6 +483,16 @@ def _prepare(scene, vary, zip):
     return keys, members, shape, scenes, values
 
 
+def _prepare_checked(scene, vary, zip, output, force):
+    """Refuse an existing output (before any work), expand the grid, build and check every member."""
+    if output is not None and os.path.exists(output) and not force:
+        raise FileExistsError(f"Output file {os.fspath(output)!r} already exists; pass force=True (CLI: --force).")
+    keys, members, shape, scenes, values = _prepare(scene, vary, zip)
+    built = [_build_member(s) for s in scenes]
+    _check_compatible(scene, keys, members, built)
+    return keys, members, shape, scenes, values, built
+
+
 def _assemble(parts: list[dict]) -> dict:
     return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
 
@@ -518,7 +519,7 @@ def sweep(
         chunk_size: members per compiled call (default: all); bounds memory. The last chunk is padded.
         devices: devices to shard each chunk across: `None` (all devices of the default backend), a count, or a
             list. Chunks are rounded up to a multiple of the device count.
-        output: HDF5 path to write (layout in `jaxfiber._fit_io`); `force` overwrites an existing file.
+        output: HDF5 path to write (layout in `jaxfiber._io`); `force` overwrites an existing file.
         cluster: a `dask.distributed.Client`: send the chunks to its workers (see `sweep_dask`).
         progress: one line per chunk on stderr.
 
@@ -541,13 +542,7 @@ def sweep(
             progress=progress,
         )
     started = time.perf_counter()
-    if output is not None and os.path.exists(output) and not force:
-        raise FileExistsError(
-            f"Output file {os.fspath(output)!r} already exists; pass force=True (CLI: --force)."
-        )
-    keys, members, shape, scenes, values = _prepare(scene, vary, zip)
-    built = [_build_member(s) for s in scenes]
-    _check_compatible(scene, keys, members, built)
+    keys, members, shape, scenes, values, built = _prepare_checked(scene, vary, zip, output, force)
     devs = _resolve_devices(devices)
     m = len(built)
     k = _chunk(chunk_size, m, len(devs))
@@ -668,21 +663,12 @@ def sweep_dask(
             'sweep_dask needs dask.distributed: pip install "jaxfiber[distributed]" (or dask[distributed]).'
         ) from None
     started = time.perf_counter()
-    if output is not None and os.path.exists(output) and not force:
-        raise FileExistsError(
-            f"Output file {os.fspath(output)!r} already exists; pass force=True (CLI: --force)."
-        )
-    keys, members, shape, scenes, values = _prepare(scene, vary, zip)
-    built = [_build_member(s) for s in scenes]
-    _check_compatible(scene, keys, members, built)
+    keys, members, shape, scenes, values, built = _prepare_checked(scene, vary, zip, output, force)
     m = len(scenes)
     k = _chunk(chunk_size, m, 1)
     x64 = bool(jax.config.jax_enable_x64)
     givens = [dict(s.given) for s in scenes]
-    futures = [
-        client.submit(_chunk_task, givens[i : i + k], scene.source, k, x64, pure=False)
-        for i in range(0, m, k)
-    ]
+    futures = [client.submit(_chunk_task, givens[i : i + k], scene.source, k, x64, pure=False) for i in range(0, m, k)]
     bar = _SweepProgress(progress, len(futures), m)
     from distributed import as_completed
 
@@ -744,9 +730,7 @@ def parse_vary(text: str) -> tuple[str, list]:
 
 def add_sweep_parser(subparsers) -> None:
     """Add the `sweep` subcommand to an `argparse` subparsers object."""
-    p = subparsers.add_parser(
-        "sweep", help="run many values of scene parameters as one vmapped program"
-    )
+    p = subparsers.add_parser("sweep", help="run many values of scene parameters as one vmapped program")
     p.add_argument("scene", help="scene TOML file or bundled scene name")
     p.add_argument(
         "--vary",
@@ -761,9 +745,7 @@ def add_sweep_parser(subparsers) -> None:
         action="store_true",
         help="pair the i-th values of every key instead of the outer product",
     )
-    p.add_argument(
-        "--chunk-size", type=int, default=None, help="members per compiled call (default: all)"
-    )
+    p.add_argument("--chunk-size", type=int, default=None, help="members per compiled call (default: all)")
     p.add_argument("-o", "--output", default="sweep.h5", help="HDF5 output (default: sweep.h5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines and no summary")

@@ -9,7 +9,3 @@ is tested explicitly by passing float32 inputs (dtype in = dtype out).
 import jax
 
 jax.config.update("jax_enable_x64", True)
-
-# Work for issues 4 (rheology, studies, notebooks) and 5 (fitting, sweeps) is committed but not yet reviewed,
-# wired into the CLI, or timed for CI; its tests join the default run once that is done.
-collect_ignore = ["test_rheology.py", "test_notebooks.py", "test_fit.py", "test_sweep.py"]

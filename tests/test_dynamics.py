@@ -16,7 +16,7 @@ from jaxfiber._fiber import (
     straight_positions,
 )
 from jaxfiber._integrate import result_message, simulate
-from jaxfiber._rotation import from_rotation_vector, multiply, normalize, rotate
+from jaxfiber._rotation import from_rotation_vector, multiply, rotate
 
 A = 1.0
 ETA = 1.0

@@ -14,8 +14,7 @@ import pytest
 import jaxfiber as jf
 from jaxfiber import _fit
 from jaxfiber._fiber import straight_positions
-from jaxfiber._fit_io import read_fit
-from jaxfiber._io import TrajectoryFile
+from jaxfiber._io import TrajectoryFile, read_fit
 from jaxfiber._scene import build, scene_from_dict, scene_from_toml
 
 FD_RTOL = 1e-5  # gradient vs central differences (float64, tight solver tolerances)
@@ -92,19 +91,14 @@ def _fd_check(level, target_positions):
         up = float(_fit.trajectory_loss(scene, target_positions, log_k + e)[0])
         down = float(_fit.trajectory_loss(scene, target_positions, log_k - e)[0])
         fd = (up - down) / (2 * FD_STEP)
-        assert abs(float(grad[i])) > 1e-9, (
-            f"{names[i]}: gradient vanishes, the check would be empty"
-        )
-        np.testing.assert_allclose(
-            float(grad[i]), fd, rtol=FD_RTOL, err_msg=f"{level}: d loss / d log k_{names[i]}"
-        )
+        assert abs(float(grad[i])) > 1e-9, f"{names[i]}: gradient vanishes, the check would be empty"
+        np.testing.assert_allclose(float(grad[i]), fd, rtol=FD_RTOL, err_msg=f"{level}: d loss / d log k_{names[i]}")
 
 
 def test_gradient_matches_finite_differences_free_drain(target):
     _fd_check("free_drain", target["positions"])
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("level", ["ft", "fts"])
 def test_gradient_matches_finite_differences_interacting(level):
     _fd_check(level, trajectory(helix_scene(level))[1])
@@ -113,9 +107,7 @@ def test_gradient_matches_finite_differences_interacting(level):
 def test_fit_recovers_bend_stiffness_from_three_times_off(bend_fit):
     result, traces = bend_fit
     assert result.converged, result.status
-    assert result.values["bend_stiffness"] == pytest.approx(
-        TRUE["bend_stiffness"], rel=RECOVERY_RTOL
-    )
+    assert result.values["bend_stiffness"] == pytest.approx(TRUE["bend_stiffness"], rel=RECOVERY_RTOL)
     assert result.initial_values["bend_stiffness"] == pytest.approx(30.0)
     assert result.final_loss < 1e-12
     assert result.iterations > 2
@@ -129,9 +121,7 @@ def test_fit_recovers_bend_stiffness_from_three_times_off(bend_fit):
 
 def test_fit_recovers_bend_and_twist_from_a_file_without_recompiling(bend_fit, target, tmp_path):
     path = tmp_path / "target.h5"
-    with TrajectoryFile.create(
-        path, {"scene": helix_scene().to_toml()}, chunk=5
-    ) as f:  # what `jaxfiber run` writes
+    with TrajectoryFile.create(path, {"scene": helix_scene().to_toml()}, chunk=5) as f:  # what `jaxfiber run` writes
         f.append({"time": target["time"], "positions": target["positions"]})
     before = sum(_fit._TRACES.values())
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0, "twist_stiffness": 6.0})
@@ -144,25 +134,15 @@ def test_fit_recovers_bend_and_twist_from_a_file_without_recompiling(bend_fit, t
         max_iterations=60,
         progress=False,
     )
-    assert sum(_fit._TRACES.values()) == before, (
-        "a different parameter subset must reuse the compiled programs"
-    )
+    assert sum(_fit._TRACES.values()) == before, "a different parameter subset must reuse the compiled programs"
     assert result.converged, result.status
-    assert result.values["bend_stiffness"] == pytest.approx(
-        TRUE["bend_stiffness"], rel=RECOVERY_RTOL
-    )
-    assert result.values["twist_stiffness"] == pytest.approx(
-        TRUE["twist_stiffness"], rel=RECOVERY_RTOL
-    )
+    assert result.values["bend_stiffness"] == pytest.approx(TRUE["bend_stiffness"], rel=RECOVERY_RTOL)
+    assert result.values["twist_stiffness"] == pytest.approx(TRUE["twist_stiffness"], rel=RECOVERY_RTOL)
     assert result.target_source == str(path)
     # the fitted scene reproduces the fitted model
     model, *_ = build(result.scene)
-    assert float(model.energies[1].stiffness) == pytest.approx(
-        result.values["bend_stiffness"], rel=1e-12
-    )
-    assert float(model.energies[2].stiffness) == pytest.approx(
-        result.values["twist_stiffness"], rel=1e-12
-    )
+    assert float(model.energies[1].stiffness) == pytest.approx(result.values["bend_stiffness"], rel=1e-12)
+    assert float(model.energies[2].stiffness) == pytest.approx(result.values["twist_stiffness"], rel=1e-12)
 
 
 def test_fit_of_moduli_recovers_youngs_and_shear_modulus():
@@ -182,9 +162,7 @@ def test_fit_of_moduli_recovers_youngs_and_shear_modulus():
     assert result.values["youngs_modulus"] == pytest.approx(e_true, rel=RECOVERY_RTOL)
     assert result.values["shear_modulus"] == pytest.approx(g_true, rel=RECOVERY_RTOL)
     assert result.scene["fiber.youngs_modulus"] == pytest.approx(result.values["youngs_modulus"])
-    ks, kb, kt = jf.psm_stiffness(
-        result.values["youngs_modulus"], result.values["shear_modulus"], a
-    )
+    ks, kb, kt = jf.psm_stiffness(result.values["youngs_modulus"], result.values["shear_modulus"], a)
     assert float(result.model.energies[0].stiffness) == pytest.approx(ks, rel=1e-12)
     assert float(result.model.energies[1].stiffness) == pytest.approx(kb, rel=1e-12)
 
@@ -197,9 +175,7 @@ def test_noisy_fit_converges_and_reports_the_noise_level(target):
         "positions": target["positions"] + sigma * rng.standard_normal(target["positions"].shape),
     }
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
-    result = _fit.fit(
-        start, noisy, ("bend_stiffness",), optimizer="lbfgs", max_iterations=40, progress=False
-    )
+    result = _fit.fit(start, noisy, ("bend_stiffness",), optimizer="lbfgs", max_iterations=40, progress=False)
     assert result.converged, result.status
     # the loss is the mean squared residual in units of a²: about σ² at the optimum, not ~0
     assert 0.5 * sigma**2 < result.final_loss < 1.6 * sigma**2
@@ -263,12 +239,7 @@ def test_fit_command_line(bend_fit, target, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "bend_stiffness" in captured.out
     progress = [line for line in captured.err.splitlines() if line.startswith("fit [")]
-    assert (
-        len(progress) == 4
-        and "loss" in progress[-1]
-        and "|grad|" in progress[-1]
-        and "k_b=" in progress[-1]
-    )
+    assert len(progress) == 4 and "loss" in progress[-1] and "|grad|" in progress[-1] and "k_b=" in progress[-1]
     assert read_fit(out)["attrs"]["iterations"] == 3
 
 
@@ -276,9 +247,7 @@ def test_fit_accepts_a_build_tuple(bend_fit, target):
     built = build(helix_scene(**{**TRUE, "bend_stiffness": 30.0}))
     result = _fit.fit(built, target, ("k_b",), optimizer="adam", max_iterations=2, progress=False)
     assert result.scene is None and result.iterations == 2
-    assert float(result.model.energies[1].stiffness) == pytest.approx(
-        result.values["bend_stiffness"]
-    )
+    assert float(result.model.energies[1].stiffness) == pytest.approx(result.values["bend_stiffness"])
 
 
 @pytest.mark.slow
@@ -295,9 +264,7 @@ def test_fit_recovers_bend_stiffness_with_shape_measures(target, loss):
         max_iterations=40,
         progress=False,
     )
-    assert result.values["bend_stiffness"] == pytest.approx(
-        TRUE["bend_stiffness"], rel=RECOVERY_RTOL
-    )
+    assert result.values["bend_stiffness"] == pytest.approx(TRUE["bend_stiffness"], rel=RECOVERY_RTOL)
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -14,7 +14,10 @@ nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 NOTEBOOK_DIR = pathlib.Path(__file__).resolve().parent.parent / "notebooks"
-NOTEBOOKS = [NOTEBOOK_DIR / f"{name}.ipynb" for name in ("01_rigid_fibers", "02_flexible_fibers", "03_stiff_limit")]
+NOTEBOOKS = [
+    NOTEBOOK_DIR / f"{name}.ipynb"
+    for name in ("01_rigid_fibers", "02_flexible_fibers", "03_stiff_limit", "04_fit_bending_stiffness")
+]
 CELL_TIMEOUT_S = 600
 
 
@@ -30,9 +33,7 @@ def test_notebooks_are_present_with_their_twins():
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXFIBER_STUDY_OUT", str(tmp_path))
     nb = nbformat.read(path, as_version=4)
-    assert any("jax_enable_x64" in "".join(c.source) for c in nb.cells[:3]), (
-        "x64 must be enabled first"
-    )
+    assert any("jax_enable_x64" in "".join(c.source) for c in nb.cells[:3]), "x64 must be enabled first"
     client = nbclient.NotebookClient(
         nb,
         timeout=CELL_TIMEOUT_S,
@@ -41,11 +42,7 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     )
     client.execute()
     errors = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if o.get("output_type") == "error"
+        o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"
     ]
     assert not errors
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))

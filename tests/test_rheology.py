@@ -37,9 +37,7 @@ def test_one_bead_intrinsic_viscosity_is_einstein(level):
     """One rigid sphere in simple shear: [η] = 5/2 (1e-10), from the response and from particle_stresslet."""
     x = jnp.zeros((1, 3))
     r = jax.jit(
-        lambda x: jf.rigid_body_response(
-            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level
-        )
+        lambda x: jf.rigid_body_response(x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level)
     )(x)
     s = rh.particle_stresslet(x, r.bead_forces, r.bead_stresslets)
     np.testing.assert_allclose(s, r.stresslet, atol=1e-14)
@@ -54,9 +52,7 @@ def test_one_bead_intrinsic_viscosity_is_einstein(level):
 def test_ft_level_has_no_einstein_term():
     """At FT the beads carry no stresslet: one sphere has [η] = 0 and a chain's stress is the force dipole only."""
     response = jax.jit(
-        lambda x: jf.rigid_body_response(
-            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics="ft"
-        )
+        lambda x: jf.rigid_body_response(x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics="ft")
     )
     r1 = response(jnp.zeros((1, 3)))
     assert float(jnp.max(jnp.abs(r1.stresslet))) == 0.0
@@ -83,9 +79,7 @@ def test_free_drain_rigid_chain_matches_closed_form(n):
     np.testing.assert_allclose(o["period_strain"], 2 * np.pi * (re + 1 / re), rtol=1e-10)
     np.testing.assert_allclose(o["effective_aspect_ratio"], re, rtol=1e-8)
     np.testing.assert_allclose(o["jeffery_b"], (n**2 - 1) / (n**2 + 3), rtol=1e-10)
-    np.testing.assert_allclose(
-        o["mean_intrinsic_viscosity"], rh.free_drain_tumbling_viscosity(n), rtol=1e-8
-    )
+    np.testing.assert_allclose(o["mean_intrinsic_viscosity"], rh.free_drain_tumbling_viscosity(n), rtol=1e-8)
     # without the Einstein term (what an FT-like model without bead stresslets would give)
     np.testing.assert_allclose(
         o["mean_intrinsic_viscosity"] - 2.5,
@@ -121,16 +115,12 @@ def test_quadrature_period_equals_simulated_period():
     np.testing.assert_allclose(r["angle"][0], phi0, atol=1e-12)
     assert r["angle"][-1] < r["angle"][0] - 2 * np.pi  # clockwise, more than one turn
     np.testing.assert_allclose(r["period"], period, rtol=1e-6)
-    np.testing.assert_allclose(
-        r["mean_intrinsic_viscosity"], o["mean_intrinsic_viscosity"], rtol=1e-6
-    )
+    np.testing.assert_allclose(r["mean_intrinsic_viscosity"], o["mean_intrinsic_viscosity"], rtol=1e-6)
     assert abs(r["mean_n1"]) < 1e-5 and abs(r["mean_n2"]) < 1e-5
     # instantaneous values along the simulated orbit = quadrature values at the same angle
     phi = np.mod(r["angle"], np.pi)
     eta_q = np.interp(phi, np.asarray(o["phi"]), np.asarray(o["intrinsic_viscosity"]), period=np.pi)
-    np.testing.assert_allclose(
-        r["intrinsic_viscosity"], eta_q, atol=1e-2 * float(o["mean_intrinsic_viscosity"])
-    )
+    np.testing.assert_allclose(r["intrinsic_viscosity"], eta_q, atol=1e-2 * float(o["mean_intrinsic_viscosity"]))
 
 
 def test_flexible_particle_stresslet_approaches_rigid():
@@ -138,24 +128,18 @@ def test_flexible_particle_stresslet_approaches_rigid():
     level = "fts"
     rest, _ = st.perturbed_initial_state(5, angle=0.4, amplitude=0.0)
     response = jax.jit(
-        lambda x: jf.rigid_body_response(
-            x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level
-        )
+        lambda x: jf.rigid_body_response(x, bead_radius=A, viscosity=ETA, velocity_gradient=SHEAR, hydrodynamics=level)
     )
     errs = []
     for e in (1e3, 1e4):
         model, rest_state = st.flexible_model(rest, level, e)
         k_b = np.pi / 8 * e
-        sol = simulate(
-            model, rest_state, jnp.asarray([0.0, 40 * 8 * np.pi / k_b + 0.3]), rtol=1e-9, atol=1e-11
-        )
+        sol = simulate(model, rest_state, jnp.asarray([0.0, 40 * 8 * np.pi / k_b + 0.3]), rtol=1e-9, atol=1e-11)
         assert result_message(sol)[0]
         last = jax.tree.map(lambda a: a[-1:], sol.ys)
         s_flex, x = rh.stresslet_series(model, last)
         rigid = response(x[0])
-        errs.append(
-            float(jnp.max(jnp.abs(s_flex[0] - rigid.stresslet)) / jnp.max(jnp.abs(rigid.stresslet)))
-        )
+        errs.append(float(jnp.max(jnp.abs(s_flex[0] - rigid.stresslet)) / jnp.max(jnp.abs(rigid.stresslet))))
     assert errs[1] < errs[0] / 5 and errs[1] < 5e-3, errs
 
 
@@ -167,9 +151,7 @@ def test_classification_rigid_vs_flexible_and_vmapped_sweep():
     assert rows[0]["orbit_class"] != "rigid_rotation", rows[0]
     assert rows[0]["min_end_to_end"] < 0.95 < rows[1]["min_end_to_end"]
     assert abs(rows[1]["period_strain"] / rows[1]["rigid_period_strain"] - 1) < 1e-2
-    batched, snaps_b = st.run_flexible_sweep(
-        5, "free_drain", (10.0, 300.0), batched=True, verbose=False
-    )
+    batched, snaps_b = st.run_flexible_sweep(5, "free_drain", (10.0, 300.0), batched=True, verbose=False)
     for a, b in zip(rows, batched, strict=True):
         assert a["orbit_class"] == b["orbit_class"]
         np.testing.assert_allclose(a["period_strain"], b["period_strain"], rtol=1e-6)
@@ -225,3 +207,63 @@ def test_study_rigid_quick_writes_table(tmp_path):
     assert {r["hydrodynamics"] for r in table} == {"free_drain", "ft", "fts"}
     assert max(abs(float(r["n1"])) for r in table) < 1e-8
     assert (tmp_path / "rigid.png").stat().st_size > 10_000
+
+
+def test_run_writes_rheology_series_and_period_averages(tmp_path):
+    """A rigid free-drain run of N = 5 through `run_scene`: the HDF5 series and attributes are physical.
+
+    Independent checks: the host-side particle stresslet equals the rigid-body response's own stresslet (computed
+    in the hydrodynamics core), the stored period equals Jeffery's 2π(r_e + 1/r_e) with r_e = √((N²+1)/2), and the
+    period-averaged [η] equals the closed form of physics.md §3.6; the run summary prints them. A resume after an
+    interruption gives the same continuous angle series.
+    """
+    n = 5
+    re = np.sqrt((n**2 + 1) / 2)
+    period = 2 * np.pi * (re + 1 / re)
+    scene = jf.scene_from_dict(
+        {
+            "fiber": {"model": "rigid", "n_beads": n},
+            "hydrodynamics": {"level": "free_drain"},
+            "integrator": {"rtol": 1e-10, "atol": 1e-10},
+            "time": {"duration": 1.3 * period, "save_interval": period / 200, "segment_saves": 40},
+        }
+    )
+    result = jf.run_scene(scene, tmp_path / "r.h5", progress=False)
+    assert result.ok
+    d = jf.read_output(tmp_path / "r.h5")
+    np.testing.assert_allclose(d["particle_stresslet"], d["stresslet"], rtol=1e-12, atol=1e-12)
+    vp = n * 4 / 3 * np.pi * A**3
+    np.testing.assert_allclose(d["intrinsic_viscosity"], d["stresslet"][:, 0, 1] / (ETA * 1.0 * vp), rtol=1e-12)
+    a = d["attrs"]
+    assert a["n_periods"] == 1
+    np.testing.assert_allclose(a["rotation_period"], period, rtol=1e-6)
+    np.testing.assert_allclose(a["mean_intrinsic_viscosity"], rh.free_drain_tumbling_viscosity(n), rtol=1e-5)
+    assert abs(a["mean_n1"]) < 1e-5 and abs(a["mean_n2"]) < 1e-5
+    assert np.all(np.diff(d["angle"]) < 0)  # clockwise, unwrapped through the full turn
+    assert d["angle"][0] - d["angle"][-1] > 2 * np.pi
+    assert "rotation period T" in result.summary() and "<[η]>" in result.summary()
+
+    # interrupted after 2 segments, resumed: the same series (the angle continues across segments)
+    part = tmp_path / "part.h5"
+    assert not jf.run_scene(scene, part, progress=False, max_segments=2).ok
+    assert jf.run_scene(scene, part, resume=True, progress=False).ok
+    e = jf.read_output(part)
+    for k in ("angle", "intrinsic_viscosity", "n1", "n2", "particle_stresslet"):
+        np.testing.assert_array_equal(e[k], d[k])
+    assert e["attrs"]["rotation_period"] == a["rotation_period"]
+
+
+def test_run_without_shear_has_no_intrinsic_quantities(tmp_path):
+    """Planar extension: the particle stresslet is written, [η], N1, N2 (defined for simple shear) are not."""
+    scene = jf.scene_from_dict(
+        {
+            "fiber": {"model": "rigid", "n_beads": 3},
+            "flow": {"type": "planar_extension", "rate": 0.1},
+            "hydrodynamics": {"level": "free_drain"},
+            "time": {"duration": 2.0, "save_interval": 0.5},
+        }
+    )
+    result = jf.run_scene(scene, tmp_path / "e.h5", progress=False)
+    d = jf.read_output(tmp_path / "e.h5")
+    assert "particle_stresslet" in d and "intrinsic_viscosity" not in d and "n1" not in d
+    assert result.rheology is None and "L_xy = 0" in result.summary()

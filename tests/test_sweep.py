@@ -11,12 +11,10 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber import _sweep
-from jaxfiber._fit_io import read_sweep
+from jaxfiber._io import read_sweep
 from jaxfiber._scene import build, scene_from_dict
 
-BATCH_RTOL = (
-    1e-10  # vmapped/chunked/sharded vs single runs: the same arithmetic up to reassociation
-)
+BATCH_RTOL = 1e-10  # vmapped/chunked/sharded vs single runs: the same arithmetic up to reassociation
 BATCH_ATOL = 1e-12  # length
 
 CHUNK = 4  # every chunked sweep below uses this batch shape, so they share one compilation
@@ -57,9 +55,7 @@ def test_outer_grid_is_c_ordered_first_key_slowest(chunked):
     np.testing.assert_array_equal(result.values["fiber.initial.angle"], [0.2, 0.5] * 3)
     assert result.grid_view("positions").shape == (3, 2, 5, 4, 3)
     assert result.scenes[3]["fiber.bend_stiffness"] == 10.0
-    np.testing.assert_allclose(
-        result.scenes[3]["fiber.initial.direction"], (np.cos(0.5), np.sin(0.5), 0.0)
-    )
+    np.testing.assert_allclose(result.scenes[3]["fiber.initial.direction"], (np.cos(0.5), np.sin(0.5), 0.0))
 
 
 def test_sweep_compiles_once_for_all_chunks(chunked):
@@ -83,9 +79,7 @@ def test_sweep_members_equal_individual_runs(chunked):
     for i in (0, 3, 5):
         model, y0, ts, kw = build(result.scenes[i])
         sol = jf.simulate(model, y0, ts, **kw)
-        np.testing.assert_allclose(
-            result.positions[i], np.asarray(sol.ys.positions), rtol=BATCH_RTOL, atol=BATCH_ATOL
-        )
+        np.testing.assert_allclose(result.positions[i], np.asarray(sol.ys.positions), rtol=BATCH_RTOL, atol=BATCH_ATOL)
         np.testing.assert_allclose(
             result.orientations[i],
             np.asarray(sol.ys.orientations),
@@ -141,13 +135,9 @@ def test_zip_grid_pairs_values(chunked):
     result, _ = chunked
     assert zipped.grid == "zip" and zipped.shape == (4,)
     for z, outer in enumerate([0, 5, 3, 1]):  # the same (k_b, angle) pairs in the outer grid
-        np.testing.assert_allclose(
-            zipped.positions[z], result.positions[outer], rtol=BATCH_RTOL, atol=BATCH_ATOL
-        )
+        np.testing.assert_allclose(zipped.positions[z], result.positions[outer], rtol=BATCH_RTOL, atol=BATCH_ATOL)
     with pytest.raises(ValueError, match="same number of values"):
-        _sweep.sweep(
-            base_scene(), {"fiber.bend_stiffness": [1.0, 2.0], "flow.rate": [1.0]}, zip=True
-        )
+        _sweep.sweep(base_scene(), {"fiber.bend_stiffness": [1.0, 2.0], "flow.rate": [1.0]}, zip=True)
 
 
 @pytest.mark.parametrize(
@@ -174,9 +164,7 @@ def test_sweep_file_has_coordinates_and_statuses(chunked, tmp_path):
     data = read_sweep(path)
     assert data["attrs"]["keys"] == list(VARY) and data["attrs"]["grid"] == "outer"
     assert data["attrs"]["shape"] == [3, 2]
-    np.testing.assert_array_equal(
-        data["vary"]["fiber.bend_stiffness"], result.values["fiber.bend_stiffness"]
-    )
+    np.testing.assert_array_equal(data["vary"]["fiber.bend_stiffness"], result.values["fiber.bend_stiffness"])
     np.testing.assert_array_equal(data["grid"]["fiber.initial.angle"], [0.2, 0.5])
     np.testing.assert_array_equal(data["positions"], result.positions)
     assert data["status"] == list(result.status)
@@ -257,23 +245,17 @@ def test_sharded_sweep_equals_single_device_sweep(chunked, tmp_path):
     sharded = np.load(out)
     assert int(sharded["n_devices"]) == 2
     np.testing.assert_array_equal(sharded["ok"], result.ok)
-    np.testing.assert_allclose(
-        sharded["positions"], result.positions, rtol=BATCH_RTOL, atol=BATCH_ATOL
-    )
+    np.testing.assert_allclose(sharded["positions"], result.positions, rtol=BATCH_RTOL, atol=BATCH_ATOL)
 
 
 def test_dask_sweep_equals_single_process_sweep(chunked):
     distributed = pytest.importorskip("distributed")
     result, _ = chunked
     with (
-        distributed.LocalCluster(
-            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0"
-        ) as cluster,
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster,
         distributed.Client(cluster) as client,
     ):
         remote = _sweep.sweep(base_scene(), VARY, chunk_size=CHUNK, cluster=client, progress=False)
     assert remote.backend == "dask" and remote.n_chunks == 2
-    np.testing.assert_array_equal(
-        remote.positions, result.positions
-    )  # same program, same machine: bitwise
+    np.testing.assert_array_equal(remote.positions, result.positions)  # same program, same machine: bitwise
     assert remote.status == result.status

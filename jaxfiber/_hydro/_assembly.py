@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._pair import fts_apply, fts_block, ft_apply, ft_block
+from ._pair import ft_apply, ft_block, fts_apply, fts_block
 
 FT_FIELDS = (3, 3)
 FTS_FIELDS = (3, 3, 5)
