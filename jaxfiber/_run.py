@@ -24,7 +24,14 @@ import numpy as np
 from ._fiber import FiberState, RigidFiber, RigidState
 from ._integrate import last_finite_index, result_message, simulate
 from ._io import TrajectoryFile, package_versions
-from ._rheology import continued_angle, period_summary, saved_rheology_rows
+from ._rheology import (
+    aspect_ratio_from_period,
+    classify_orbit,
+    continued_angle,
+    orbit_constant,
+    period_summary,
+    saved_rheology_rows,
+)
 from ._scene import Scene, build, scene_from_toml
 
 UNITS = {
@@ -111,14 +118,24 @@ def _rheology_rows(model, rows: dict, previous_angle) -> dict:
     return out
 
 
-def _rheology_summary(f: TrajectoryFile) -> dict | None:
+def _rheology_summary(f: TrajectoryFile, shear_rate: float) -> dict | None:
     """Rotation period and whole-period averages from the file's series (None without a shear flow)."""
     if len(f) < 2 or "intrinsic_viscosity" not in f.dataset_names():
         return None
     n = len(f)
     ts = f.column("time", n)
     series = {k: f.column(k, n) for k in ("intrinsic_viscosity", "n1", "n2")}
-    return period_summary(ts, f.column("angle", n), series)
+    out = period_summary(ts, f.column("angle", n), series)
+    x = f.column("positions", n)
+    if np.isfinite(out["period"]):
+        # Jeffery-equivalent aspect ratio from the measured period, and the orbit constant of the start
+        r_e = float(aspect_ratio_from_period(out["period"] * shear_rate))
+        with np.errstate(divide="ignore"):
+            c = orbit_constant(np.asarray(x[0, -1] - x[0, 0]), r_e)
+        out["effective_aspect_ratio"], out["orbit_constant"] = r_e, float(c)
+    if f.attrs.get("model") == "flexible" and x.shape[1] > 2:
+        out["orbit_class"] = classify_orbit(x, ok=bool(np.all(np.isfinite(x))))[0]
+    return out
 
 
 def format_rheology(r: dict | None) -> str:
@@ -126,12 +143,15 @@ def format_rheology(r: dict | None) -> str:
     if r is None:
         return "  rheology: none (no simple-shear component, L_xy = 0)"
     if r["n_periods"] < 1:
+        orbit = f"; orbit class so far {r['orbit_class']}" if "orbit_class" in r else ""
         return (
             "  rheology: no full revolution in the run, so no period average "
-            "(series intrinsic_viscosity, n1, n2 are in the file)"
+            f"(series intrinsic_viscosity, n1, n2 are in the file){orbit}"
         )
+    orbit = f"orbit class {r['orbit_class']}; " if "orbit_class" in r else ""
     return (
-        f"  rotation period T = {r['period']:.6g} (γ̇T = {r['period'] * r['shear_rate']:.6g}); over "
+        f"  rotation period T = {r['period']:.6g} (γ̇T = {r['period'] * r['shear_rate']:.6g}, Jeffery r_e = "
+        f"{r['effective_aspect_ratio']:.4g}, orbit constant C = {r['orbit_constant']:.4g}); {orbit}over "
         f"{r['n_periods']} period(s): <[η]> = {r['mean_intrinsic_viscosity']:.6g}, "
         f"<[N1]> = {r['mean_n1']:.6g}, <[N2]> = {r['mean_n2']:.6g}"
     )
@@ -228,7 +248,10 @@ class RunResult:
         segments: output segments integrated by this call.
         rheology: `None` without shear (L_xy = 0); else `{"period", "n_periods",
             "mean_intrinsic_viscosity", "mean_n1", "mean_n2", "shear_rate"}` from the saved series
-            (time, 1, 1, 1, 1/time; NaN where the run holds no full revolution).
+            (time, 1, 1, 1, 1/time; NaN where the run holds no full revolution), with a period also
+            `"effective_aspect_ratio"` (Jeffery r_e from γ̇T = 2π(r_e + 1/r_e)) and `"orbit_constant"`
+            (Jeffery C of the initial end-to-end direction; inf in the shear plane), and for flexible
+            fibers `"orbit_class"` (Forgacs–Mason class of the saved shapes, `classify_orbit`).
     """
 
     scene: Scene
@@ -425,15 +448,16 @@ def run_scene(
         wall = time.perf_counter() - started
         n_saved = len(f)
         try:
-            rheology = _rheology_summary(f)
+            rheology = _rheology_summary(f, _shear_rate(model))
         except Exception:  # a summary must never lose the file's status
             rheology = None
         if rheology is not None:
             rheology["shear_rate"] = _shear_rate(model)
+            extra = ("effective_aspect_ratio", "orbit_constant", "orbit_class")
             f.set_attrs(
                 rotation_period=rheology["period"],
                 n_periods=rheology["n_periods"],
-                **{k: rheology[k] for k in rheology if k.startswith("mean_")},
+                **{k: rheology[k] for k in rheology if k.startswith("mean_") or k in extra},
             )
         f.set_attrs(
             status=status,

@@ -5,11 +5,13 @@ import sys
 import time
 import tomllib
 
+import numpy as np
 import pytest
 from scene_cases import TINY, tiny, toml_of
 
 import jaxfiber as jf
 from jaxfiber._cli import main
+from jaxfiber._rheology import rigid_in_plane_orbit
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -68,9 +70,7 @@ def test_missing_files_exit_2(tmp_path, capsys):
 
 def test_failed_run_exits_1_with_the_reason(tmp_path, capsys):
     scene = tmp_path / "fails.toml"
-    scene.write_text(
-        toml_of(tiny(integrator={"max_steps": 4}))
-    )  # the same program as test_io's failing run
+    scene.write_text(toml_of(tiny(integrator={"max_steps": 4})))  # the same program as test_io's failing run
     assert main(["run", str(scene), "-o", str(tmp_path / "fails.h5"), "--quiet"]) == 1
     assert "jaxfiber: run failed: the solver reached max_steps" in capsys.readouterr().err
 
@@ -104,3 +104,14 @@ def test_default_scene_runs_from_the_command_line(tmp_path):
     assert data["time"].shape == (121,) and data["positions"].shape == (121, 10, 3)
     assert data["attrs"]["status"] == "successful"
     print(f"default scene: {wall:.1f} s wall in a fresh process")
+    # the run's rheology: a soft fiber (E* = 500) turns faster than the rigid chain, bends (not rigid rotation)
+    # and, bent, carries a positive first normal-stress coefficient; the rigid value comes from the quadrature
+    attrs = data["attrs"]
+    assert "rotation period T" in proc.stdout and "orbit class" in proc.stdout
+    rigid = rigid_in_plane_orbit(
+        jf.straight_positions(10, 2.0), bead_radius=1.0, viscosity=1.0, hydrodynamics="fts", n_angles=64
+    )
+    assert 0.8 * float(rigid["period_strain"]) < attrs["rotation_period"] < float(rigid["period_strain"])
+    assert attrs["orbit_class"] in ("springy_rotation", "s_turn")
+    assert attrs["mean_n1"] > 0 and attrs["mean_intrinsic_viscosity"] < float(rigid["mean_intrinsic_viscosity"])
+    assert np.isinf(attrs["orbit_constant"])  # it starts and stays in the shear plane

@@ -5,7 +5,6 @@ L-BFGS step compile once for the whole module (the trace counters check it). A h
 twisting stiffness matter: in shear the helix is bent *and* twisted.
 """
 
-import argparse
 import math
 
 import numpy as np
@@ -13,6 +12,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber import _fit
+from jaxfiber._cli import main
 from jaxfiber._fiber import straight_positions
 from jaxfiber._io import TrajectoryFile, read_fit
 from jaxfiber._scene import build, scene_from_dict, scene_from_toml
@@ -216,10 +216,8 @@ def test_fit_command_line(bend_fit, target, tmp_path, capsys):
     target_file = tmp_path / "target.h5"
     with TrajectoryFile.create(target_file, {}, chunk=5) as f:
         f.append({"time": target["time"], "positions": target["positions"]})
-    parser = argparse.ArgumentParser()
-    _fit.add_fit_parser(parser.add_subparsers(dest="command"))
     out = tmp_path / "fit.h5"
-    args = parser.parse_args(
+    status = main(
         [
             "fit",
             str(scene_file),
@@ -235,7 +233,7 @@ def test_fit_command_line(bend_fit, target, tmp_path, capsys):
             str(out),
         ]
     )
-    assert _fit.run_fit_command(args) == 1  # 3 Adam steps do not converge: exit status 1
+    assert status == 1  # 3 Adam steps do not converge: exit status 1
     captured = capsys.readouterr()
     assert "bend_stiffness" in captured.out
     progress = [line for line in captured.err.splitlines() if line.startswith("fit [")]

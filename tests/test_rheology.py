@@ -14,6 +14,7 @@ import pytest
 import jaxfiber as jf
 from jaxfiber import _rheology as rh, _study as st
 from jaxfiber._build import rigid_fiber
+from jaxfiber._cli import main
 from jaxfiber._fiber import RigidState, straight_positions
 from jaxfiber._integrate import result_message, simulate
 
@@ -189,11 +190,11 @@ def test_orbit_constant_is_conserved_on_jeffery_orbits():
 
 
 def test_study_rigid_quick_writes_table(tmp_path):
-    """`study_rigid(quick=True)` writes rigid.csv with the required columns and rigid.png."""
-    rows = st.study_rigid(tmp_path, quick=True, verbose=False)
+    """`jaxfiber study rigid --quick` writes rigid.csv with the required columns and rigid.png."""
+    assert main(["study", "rigid", "--out", str(tmp_path), "--quick"]) == 0
     with open(tmp_path / "rigid.csv") as f:
         table = list(csv.DictReader(f))
-    assert len(table) == len(rows) == 3 * len(st.RIGID_N_QUICK)
+    assert len(table) == 3 * len(st.RIGID_N_QUICK)
     for col in (
         "n_beads",
         "hydrodynamics",
@@ -242,6 +243,8 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
     assert np.all(np.diff(d["angle"]) < 0)  # clockwise, unwrapped through the full turn
     assert d["angle"][0] - d["angle"][-1] > 2 * np.pi
     assert "rotation period T" in result.summary() and "<[η]>" in result.summary()
+    np.testing.assert_allclose(a["effective_aspect_ratio"], re, rtol=1e-5)
+    assert np.isinf(a["orbit_constant"]) and "orbit_class" not in a  # in-plane tumbling; no class for rigid
 
     # interrupted after 2 segments, resumed: the same series (the angle continues across segments)
     part = tmp_path / "part.h5"

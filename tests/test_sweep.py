@@ -1,6 +1,5 @@
 """Sweeps: one compiled vmapped program, equal to individual runs, per-member failures, chunking, devices, dask."""
 
-import argparse
 import os
 import subprocess
 import sys
@@ -11,6 +10,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber import _sweep
+from jaxfiber._cli import main
 from jaxfiber._io import read_sweep
 from jaxfiber._scene import build, scene_from_dict
 
@@ -176,10 +176,8 @@ def test_sweep_file_has_coordinates_and_statuses(chunked, tmp_path):
 def test_sweep_command_line(chunked, tmp_path, capsys):
     scene_file = tmp_path / "base.toml"
     scene_file.write_text(base_scene().to_toml())
-    parser = argparse.ArgumentParser()
-    _sweep.add_sweep_parser(parser.add_subparsers(dest="command"))
     out = tmp_path / "cli.h5"
-    args = parser.parse_args(
+    status = main(
         [
             "sweep",
             str(scene_file),
@@ -194,7 +192,7 @@ def test_sweep_command_line(chunked, tmp_path, capsys):
             "-q",
         ]
     )
-    assert _sweep.run_sweep_command(args) == 0
+    assert status == 0
     assert read_sweep(out)["positions"].shape == (4, 5, 4, 3)
 
 
