@@ -73,9 +73,7 @@ def bench(
 
 def _git(*cmd: str) -> str:
     try:
-        out = subprocess.run(
-            ["git", *cmd], cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10
-        )
+        out = subprocess.run(["git", *cmd], cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10)
         return out.stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -146,9 +144,7 @@ def format_table(rows: Sequence[dict], columns: Sequence[tuple[str, str]]) -> st
     """Plain-text table; `columns` lists (key, header). Values are str()-ed as given."""
     header = [h for _, h in columns]
     body = [[str(r.get(k, "")) for k, _ in columns] for r in rows]
-    widths = [
-        max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(header)
-    ]
+    widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(header)]
     line = "  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))
     sep = "  ".join("-" * w for w in widths)
     out = [line, sep]

@@ -155,9 +155,7 @@ def main(argv=None):
     p.add_argument("--levels", nargs="+", default=["ft", "fts"])
     p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--max-steps", type=int, default=4096)
-    p.add_argument(
-        "--adjoints", nargs="+", default=None, help="default: all (--quick: recursive_checkpoint)"
-    )
+    p.add_argument("--adjoints", nargs="+", default=None, help="default: all (--quick: recursive_checkpoint)")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument(
         "--output",
@@ -173,9 +171,7 @@ def main(argv=None):
     env["openblas_num_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "")  # see benchmarks/README.md
     records, rows = [], []
     for level in args.levels:
-        base, log_k, n_steps = problem_for(
-            args.n_beads, level, args.duration, args.max_steps, "recursive_checkpoint"
-        )
+        base, log_k, n_steps = problem_for(args.n_beads, level, args.duration, args.max_steps, "recursive_checkpoint")
         forward_value, fwd = timed(lambda lk, pr: pr.loss_value(lk), (log_k, base), args.repeats)
         f = jax.jit(lambda lk, pr: pr.loss_value(lk))
         h = 1e-4
@@ -275,9 +271,7 @@ def main(argv=None):
     )
     default = [r for r in records if r.get("adjoint") == "recursive_checkpoint"]
     worst = max((r["ratio_min"] for r in default), default=0.0)
-    print(
-        f"default adjoint (recursive_checkpoint): gradient/forward ≤ {worst:.1f}× (min times); target ≤ 5×"
-    )
+    print(f"default adjoint (recursive_checkpoint): gradient/forward ≤ {worst:.1f}× (min times); target ≤ 5×")
     if not args.no_write:
         _timing.append_jsonl(Path(args.output), records)
         print(f"appended {len(records)} records to {args.output}")

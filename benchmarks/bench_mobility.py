@@ -17,10 +17,22 @@ matrix-free product against the dense matrix (or, where the dense matrix is skip
 built from the dense pair blocks). Compilation is timed apart; one warm-up; ≥ 5 timed repeats;
 median and minimum are reported.
 
+Two further parts (``--parts``), measured side by side in the same process:
+
+* ``floor``: the FTS dense solve (``dense_solve`` = assembly + Cholesky of the 5N×5N stresslet block + solves)
+  and its pieces (``dense_assembly``, ``cholesky``) against the floor ``cholesky_solve``: a bare Cholesky of the
+  same 5N×5N block plus the two triangular solves, for N = 10 … 400; ratios of the minima in the same run;
+* ``apply``: the matrix-free product at FT and FTS for N = 100 … 4000 (O(N) memory) against the dense path
+  (``dense_matvec`` on a pre-assembled matrix, and ``dense_assembly`` + mat-vec) and against the independent
+  NumPy oracle ``tests/reference.py`` (a pure-Python double loop; N ≤ 100), with the FLOP rate reached: flops
+  per bead pair from XLA's `cost_analysis` of the vmapped pair mat-vec, times N², over the time; the machine's
+  float64 peak is estimated by a timed 2048² DGEMM (``jnp.dot``) in the same run.
+
 Usage::
 
-    python benchmarks/bench_mobility.py          # N = 10, 30, 100, 300, 1000 (minutes, 2 cores)
-    python benchmarks/bench_mobility.py --quick  # N = 10, 30 only (~20 s, mostly compiling)
+    python benchmarks/bench_mobility.py          # all parts (minutes, 2 cores)
+    python benchmarks/bench_mobility.py --quick  # N = 10, 30 (+ floor at 10, 30; apply at 100): < 1 min
+    python benchmarks/bench_mobility.py --parts floor --single-thread   # XLA and OpenBLAS on one thread
 
 Results are printed as a table and appended as JSON lines to
 ``benchmarks/results/bench_mobility.jsonl``.
@@ -33,6 +45,10 @@ import os
 import sys
 import time
 from pathlib import Path
+
+if "--single-thread" in sys.argv:  # must act before JAX (and NumPy's OpenBLAS) initialise
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 import jax
 
@@ -47,10 +63,19 @@ import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
 from jaxfiber._hydro import to_five  # noqa: E402
-from jaxfiber._hydro._pair import ft_block, fts_block  # noqa: E402
+from jaxfiber._hydro._assembly import fts_matrix  # noqa: E402
+from jaxfiber._hydro._levels import cho_solve  # noqa: E402
+from jaxfiber._hydro._pair import ft_apply, ft_block, fts_apply, fts_block  # noqa: E402
 
 FULL_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
+FLOOR_SIZES = (10, 30, 100, 200, 400)
+FLOOR_QUICK = (10, 30)
+APPLY_SIZES = (100, 300, 1000, 2000, 4000)
+APPLY_QUICK = (30,)
+APPLY_DENSE_MAX_N = {"ft": 1000, "fts": 400}  # dense comparison (memory: 11N² doubles + pair blocks)
+NUMPY_REFERENCE_MAX_N = 100  # the oracle's Python double loop: ~4 ms per pair block (~40 s at N = 100)
+PARTS = ("solves", "floor", "apply")
 LEVELS = ("free_drain", "ft", "fts")
 # Dense limits on a 2-core CPU: the FTS matrix at N = 1000 is 11000² doubles (0.97 GB) plus
 # pair-block intermediates of several GB, and its assembly + Cholesky take tens of seconds per call.
@@ -140,10 +165,7 @@ def per_bead_view(level, n, out, rows):
     fields = (3, 3) if level in ("ft", "free_drain") else (3, 3, 5)
     offsets = np.cumsum((0,) + fields)
     return jnp.concatenate(
-        [
-            out[o * n : (o + f) * n].reshape(n, f)[:rows]
-            for o, f in zip(offsets[:-1], fields, strict=True)
-        ],
+        [out[o * n : (o + f) * n].reshape(n, f)[:rows] for o, f in zip(offsets[:-1], fields, strict=True)],
         axis=1,
     )
 
@@ -254,16 +276,324 @@ def run_level(level, n, repeats, env, log):
     return records
 
 
+def _record(env, level, path, n, t, check, **extra):
+    return {
+        **env,
+        "benchmark": "mobility",
+        "level": level,
+        "path": path,
+        "n_beads": n,
+        "batch_size": 1,
+        "dtype": "float64",
+        "check_rel_err": check,
+        "beads_per_s": n / t.median_s,
+        **extra,
+        **t.record(),
+    }
+
+
+def run_floor(n, repeats, env, log):
+    """FTS dense solve and its pieces against a bare Cholesky + solves of the 5N×5N block (same run)."""
+    x = jnp.asarray(fiber(n))
+    rng = np.random.default_rng(1)
+    forces = jnp.asarray(rng.normal(size=(n, 3)))
+    torques = jnp.asarray(rng.normal(size=(n, 3)))
+    flow = jf.simple_shear(SHEAR_RATE)
+    k = 6 * n
+    mss = fts_matrix(x, BEAD_RADIUS, VISCOSITY)[k:, k:]
+    b = jnp.asarray(rng.normal(size=5 * n))
+
+    def solve(x, f, t):
+        return jf.solve_mobility(
+            x,
+            f,
+            t,
+            bead_radius=BEAD_RADIUS,
+            viscosity=VISCOSITY,
+            velocity_gradient=flow.velocity_gradient,
+            hydrodynamics=jf.ForceTorqueStresslet(),
+        )
+
+    def check_solve(out):
+        return _require(residual_error("fts", x, forces, torques, flow, out), TOL_CG, f"fts N={n} residual")
+
+    def check_chol(chol):
+        return _require(_rel_err(chol @ chol.T, mss), TOL_EXACT, f"N={n} cholesky")
+
+    def check_floor(z):
+        return _require(_rel_err(mss @ z, b), 1e-10, f"N={n} cholesky solve")
+
+    cases = [
+        ("dense_solve", solve, (x, forces, torques), check_solve),
+        ("dense_assembly", lambda x: fts_matrix(x, BEAD_RADIUS, VISCOSITY), (x,), None),
+        ("cholesky", jnp.linalg.cholesky, (mss,), check_chol),
+        ("cholesky_solve", lambda a, b: cho_solve(jnp.linalg.cholesky(a), b), (mss, b), check_floor),
+    ]
+    timings, checks = {}, {}
+    for path, fn, args, check in cases:
+        holder = {}
+
+        def _check(out, check=check, holder=holder):
+            if check is not None:
+                holder["err"] = check(out)
+
+        timings[path] = _timing.bench(fn, *args, repeats=repeats, check=_check)
+        checks[path] = holder.get("err")
+    floor = timings["cholesky_solve"]
+    m5 = 5 * n
+    flops = {  # assembly: XLA's count for the vmapped pair block × N²; Cholesky m³/3, two solves 2m²
+        "dense_assembly": assembly_flops_per_pair() * n * n,
+        "cholesky": m5**3 / 3,
+        "cholesky_solve": m5**3 / 3 + 2 * m5**2,
+    }
+    records = []
+    for path, t in timings.items():
+        extra = {}
+        if path in flops:
+            extra = {"flops": flops[path], "gflops_per_s_min": flops[path] / t.min_s / 1e9}
+        rec = _record(
+            env,
+            "fts",
+            f"floor/{path}",
+            n,
+            t,
+            checks[path],
+            ratio_to_floor_min=t.min_s / floor.min_s,
+            ratio_to_floor_median=t.median_s / floor.median_s,
+            **extra,
+        )
+        records.append(rec)
+        log(rec)
+    return records
+
+
+def assembly_flops_per_pair() -> float:
+    """XLA's flop count of the dense 11×11 FTS pair block, per pair (vmapped over 64 pairs)."""
+    m = 64
+    d = jnp.tile(jnp.asarray([2.1, 0.3, 0.1]), (m, 1))
+    fn = jax.vmap(lambda d: fts_block(d, BEAD_RADIUS, VISCOSITY))
+    cost = jax.jit(fn).lower(d).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"]) / m
+
+
+def flops_per_pair(level) -> float:
+    """XLA's flop count of the pair mat-vec, per pair (vmapped over 64 pairs; overlap branch included)."""
+    m = 64
+    d = jnp.tile(jnp.asarray([2.1, 0.3, 0.1]), (m, 1))
+    vec = lambda k: jnp.ones((m, k))
+    if level == "ft":
+        fn = jax.vmap(lambda d, f, t: ft_apply(d, BEAD_RADIUS, VISCOSITY, f, t))
+        args = (d, vec(3), vec(3))
+    else:
+        fn = jax.vmap(lambda d, f, t, s: fts_apply(d, BEAD_RADIUS, VISCOSITY, f, t, s))
+        args = (d, vec(3), vec(3), vec(5))
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"]) / m
+
+
+def dgemm_rate(repeats, size=2048) -> tuple[float, _timing.Timing]:
+    """Measured float64 matrix-product rate (flop/s) of `jnp.dot` on size² matrices: the practical peak."""
+    rng = np.random.default_rng(3)
+    a = jnp.asarray(rng.normal(size=(size, size)))
+    bm = jnp.asarray(rng.normal(size=(size, size)))
+    t = _timing.bench(jnp.dot, a, bm, repeats=repeats)
+    return 2.0 * size**3 / t.min_s, t
+
+
+_REFERENCE_CACHE: dict = {}
+
+
+def run_apply(level, n, repeats, env, log, peak_flops, fpp):
+    """Matrix-free product against the dense path and the NumPy oracle, with the FLOP rate."""
+    x = jnp.asarray(fiber(n))
+    rng = np.random.default_rng(1)
+    v = jnp.asarray(rng.normal(size=(11 if level == "fts" else 6) * n))
+    hydro_mf = hydrodynamics(level, matrix_free=True)
+    hydro = hydrodynamics(level, matrix_free=False)
+    records = []
+    dense_ok = n <= APPLY_DENSE_MAX_N[level]
+    expected, what = None, None
+    if dense_ok:
+        expected = hydro.matrix(x, BEAD_RADIUS, VISCOSITY) @ v
+        what = "dense"
+    ref_s = None
+    if n <= NUMPY_REFERENCE_MAX_N:
+        sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+        import reference
+
+        if n not in _REFERENCE_CACHE:  # the FT mobility is the U/Ω part of the same matrix: built once per N
+            t0 = time.perf_counter()
+            _REFERENCE_CACHE[n] = reference.grand_mobility(np.asarray(x), BEAD_RADIUS, VISCOSITY)
+            _REFERENCE_CACHE[n, "s"] = time.perf_counter() - t0
+        m_ref = _REFERENCE_CACHE[n]
+        if level == "ft":
+            m_ref = m_ref[: 6 * n, : 6 * n]
+        t0 = time.perf_counter()
+        y_ref = m_ref @ np.asarray(v)
+        ref_s = _REFERENCE_CACHE[n, "s"] + (time.perf_counter() - t0)
+        expected, what = y_ref, "numpy reference"
+
+    def check(out):
+        if expected is not None:
+            return _require(_rel_err(out, expected), TOL_EXACT, f"{level} N={n} apply vs {what}")
+        rows = 8
+        partial = partial_dense_product(level, x, v, rows)
+        got = per_bead_view(level, n, out, rows)
+        return _require(_rel_err(got, partial), TOL_EXACT, f"{level} N={n} apply vs dense rows")
+
+    holder = {}
+    t_mf = _timing.bench(
+        lambda x, v: hydro_mf.apply(x, v, BEAD_RADIUS, VISCOSITY),
+        x,
+        v,
+        repeats=repeats,
+        check=lambda out: holder.__setitem__("err", check(out)),
+    )
+    flops = fpp * n * n
+    rate = flops / t_mf.min_s
+    rec = _record(
+        env,
+        level,
+        "apply/matrix_free",
+        n,
+        t_mf,
+        holder.get("err"),
+        flops_per_pair=fpp,
+        flops=flops,
+        gflops_per_s_min=rate / 1e9,
+        fraction_of_dgemm_peak=rate / peak_flops,
+        checked_against=what or "dense pair-block rows",
+    )
+    records.append(rec)
+    log(rec)
+    if dense_ok:
+        mat = hydro.matrix(x, BEAD_RADIUS, VISCOSITY)
+        for path, fn, args in (
+            ("apply/dense_matvec", lambda m, v: m @ v, (mat, v)),
+            ("apply/dense_assembly_matvec", lambda x, v: hydro.matrix(x, BEAD_RADIUS, VISCOSITY) @ v, (x, v)),
+        ):
+            h = {}
+            t = _timing.bench(
+                fn,
+                *args,
+                repeats=repeats,
+                check=lambda out, h=h: h.__setitem__("err", _rel_err(out, t_mf.output)),
+            )
+            _require(h["err"], TOL_EXACT, f"{level} N={n} {path} vs matrix-free")
+            rec = _record(env, level, path, n, t, h["err"], ratio_to_matrix_free_min=t.min_s / t_mf.min_s)
+            records.append(rec)
+            log(rec)
+    if ref_s is not None:
+        t = _timing.Timing(0.0, ref_s, ref_s, [ref_s], None)
+        rec = _record(
+            env,
+            level,
+            "apply/numpy_reference",
+            n,
+            t,
+            holder.get("err"),
+            ratio_to_matrix_free_min=ref_s / t_mf.min_s,
+            note="tests/reference.py: assemble the grand mobility by a Python double loop, then M @ v (1 run)",
+        )
+        records.append(rec)
+        log(rec)
+    return records
+
+
+def print_summaries(records):
+    """Side-by-side tables of the floor and apply parts (minima; medians in brackets)."""
+    fmt = _timing.format_seconds
+    by = {(r["path"], r["level"], r["n_beads"]): r for r in records}
+    floor_n = sorted({r["n_beads"] for r in records if r["path"].startswith("floor/")})
+    if floor_n:
+        rows = []
+        for n in floor_n:
+            g = lambda p, n=n: by[(f"floor/{p}", "fts", n)]
+            fl = g("cholesky_solve")
+            rows.append(
+                {
+                    "n": n,
+                    "solve": f"{fmt(g('dense_solve')['min_s'])} ({fmt(g('dense_solve')['median_s'])})",
+                    "asm": f"{fmt(g('dense_assembly')['min_s'])} ({fmt(g('dense_assembly')['median_s'])})",
+                    "chol": f"{fmt(g('cholesky')['min_s'])}",
+                    "floor": f"{fmt(fl['min_s'])} ({fmt(fl['median_s'])})",
+                    "r_solve": f"{g('dense_solve')['ratio_to_floor_min']:.1f}",
+                    "r_asm": f"{g('dense_assembly')['ratio_to_floor_min']:.1f}",
+                    "r_med": f"{g('dense_solve')['ratio_to_floor_median']:.1f}",
+                    "gf_asm": f"{g('dense_assembly')['gflops_per_s_min']:.2f}",
+                    "gf_floor": f"{fl['gflops_per_s_min']:.2f}",
+                }
+            )
+        print("\nFTS dense solve against the floor (Cholesky + 2 triangular solves of the 5N×5N block), min (median):")
+        print(
+            _timing.format_table(
+                rows,
+                [
+                    ("n", "N"),
+                    ("solve", "dense solve"),
+                    ("asm", "assembly"),
+                    ("chol", "cholesky"),
+                    ("floor", "floor"),
+                    ("r_solve", "solve/floor"),
+                    ("r_asm", "assembly/floor"),
+                    ("r_med", "solve/floor (medians)"),
+                    ("gf_asm", "assembly GFLOP/s"),
+                    ("gf_floor", "floor GFLOP/s"),
+                ],
+            )
+        )
+    apply_keys = sorted({(r["level"], r["n_beads"]) for r in records if r["path"] == "apply/matrix_free"})
+    if apply_keys:
+        rows = []
+        for level, n in apply_keys:
+            mf = by[("apply/matrix_free", level, n)]
+            dm = by.get(("apply/dense_matvec", level, n))
+            da = by.get(("apply/dense_assembly_matvec", level, n))
+            nr = by.get(("apply/numpy_reference", level, n))
+            rows.append(
+                {
+                    "level": level,
+                    "n": n,
+                    "mf": f"{fmt(mf['min_s'])} ({fmt(mf['median_s'])})",
+                    "gf": f"{mf['gflops_per_s_min']:.2f}",
+                    "pk": f"{100 * mf['fraction_of_dgemm_peak']:.1f} %",
+                    "dm": "—" if dm is None else fmt(dm["min_s"]),
+                    "da": "—" if da is None else f"{fmt(da['min_s'])} ({da['ratio_to_matrix_free_min']:.1f}×)",
+                    "nr": "—" if nr is None else f"{fmt(nr['min_s'])} ({nr['ratio_to_matrix_free_min']:.0f}×)",
+                }
+            )
+        print("\nmatrix-free apply, min (median); GFLOP/s from XLA's flops per pair × N²:")
+        print(
+            _timing.format_table(
+                rows,
+                [
+                    ("level", "level"),
+                    ("n", "N"),
+                    ("mf", "matrix-free"),
+                    ("gf", "GFLOP/s"),
+                    ("pk", "of DGEMM"),
+                    ("dm", "dense mat-vec"),
+                    ("da", "assembly + mat-vec"),
+                    ("nr", "NumPy oracle"),
+                ],
+            )
+        )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="N = 10, 30 only (~20 s, compiling)")
+    parser.add_argument("--quick", action="store_true", help="smallest sizes of every part (< 1 min)")
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
     parser.add_argument(
-        "--sizes", type=int, nargs="+", help="bead counts (overrides the default sweep)"
+        "--single-thread",
+        action="store_true",
+        help="XLA_FLAGS single-threaded Eigen / intra-op and OPENBLAS_NUM_THREADS=1 (set before JAX starts)",
     )
+    parser.add_argument("--sizes", type=int, nargs="+", help="bead counts (overrides the default sweep)")
     parser.add_argument("--levels", nargs="+", choices=LEVELS, default=list(LEVELS))
-    parser.add_argument(
-        "--repeats", type=int, default=5, help="timed repeats per case (≥ 5 recommended)"
-    )
+    parser.add_argument("--repeats", type=int, default=5, help="timed repeats per case (≥ 5 recommended)")
     parser.add_argument("--output", type=Path, default=RESULTS, help="JSON-lines file to append to")
     parser.add_argument("--no-write", action="store_true", help="print only, write no JSON lines")
     args = parser.parse_args(argv)
@@ -272,14 +602,16 @@ def main(argv=None) -> int:
     env = _timing.environment()
     env["quick"] = bool(args.quick)
     env["jaxfiber_file"] = jf.__file__
+    env["openblas_num_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "")
     print(
         f"bench_mobility: device {env['device_kind']} ({env['platform']}), "
         f"jax {env['jax_version']}, float64, {env['nproc']} CPU(s) {env['cpu_model']}, "
         f"load {env['loadavg_1m_at_start']}, git {env['git_sha'][:10]}"
-        f"{' (dirty)' if env['git_dirty'] else ''}"
+        f"{' (dirty)' if env['git_dirty'] else ''}, XLA_FLAGS={env['xla_flags']!r}, "
+        f"OPENBLAS_NUM_THREADS={env['openblas_num_threads']!r}"
     )
     skipped = []
-    for level in args.levels:
+    for level in args.levels if "solves" in args.parts else ():
         big = [n for n in sizes if n > DENSE_MAX_N[level]]
         if big:
             skipped.append(
@@ -306,16 +638,31 @@ def main(argv=None) -> int:
             }
         )
         print(
-            f"  {rec['level']:>10}  N={rec['n_beads']:<5} {rec['path']:<18} compile "
+            f"  {rec['level']:>10}  N={rec['n_beads']:<5} {rec['path']:<27} compile "
             f"{rows[-1]['compile']:>9}  median {rows[-1]['median']:>9}  min {rows[-1]['min']:>9}  "
             f"check {rows[-1]['check']}",
             flush=True,
         )
 
     t0 = time.perf_counter()
-    for n in sizes:
-        for level in args.levels:
-            records += run_level(level, n, args.repeats, env, log)
+    if "solves" in args.parts:
+        for n in sizes:
+            for level in args.levels:
+                records += run_level(level, n, args.repeats, env, log)
+    floor_sizes = tuple(args.sizes) if args.sizes else (FLOOR_QUICK if args.quick else FLOOR_SIZES)
+    if "floor" in args.parts:
+        for n in floor_sizes:
+            records += run_floor(n, args.repeats, env, log)
+    apply_sizes = tuple(args.sizes) if args.sizes else (APPLY_QUICK if args.quick else APPLY_SIZES)
+    apply_levels = [lv for lv in args.levels if lv != "free_drain"]
+    if "apply" in args.parts and apply_levels:
+        peak, t_gemm = dgemm_rate(args.repeats, 1024 if args.quick else 2048)
+        env["dgemm_gflops_per_s"] = peak / 1e9
+        print(f"  DGEMM (jnp.dot, float64): {peak / 1e9:.1f} GFLOP/s (min of {args.repeats}) — the practical peak")
+        fpp = {lv: flops_per_pair(lv) for lv in apply_levels}
+        for n in apply_sizes:
+            for level in apply_levels:
+                records += run_apply(level, n, args.repeats, env, log, peak, fpp[level])
     total = time.perf_counter() - t0
     columns = [
         ("level", "level"),
@@ -331,6 +678,7 @@ def main(argv=None) -> int:
     print(_timing.format_table(rows, columns))
     for line in skipped:
         print("note:", line)
+    print_summaries(records)
     print(f"total wall time {total:.1f} s; 1-min load average at end {os.getloadavg()[0]:.2f}")
     if not args.no_write:
         _timing.append_jsonl(args.output, records)

@@ -68,9 +68,7 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=5.0)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--loop-repeats", type=int, default=3)
-    p.add_argument(
-        "--output", default=str(Path(__file__).resolve().parent / "results" / "bench_sweep.jsonl")
-    )
+    p.add_argument("--output", default=str(Path(__file__).resolve().parent / "results" / "bench_sweep.jsonl"))
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args(argv)
     if args.quick:
@@ -105,17 +103,12 @@ def main(argv=None):
         if single is None:
             t0 = time.perf_counter()
             m0 = jax.tree.map(lambda a: a[0], dynamic)
-            jax.block_until_ready(
-                jf.simulate(
-                    _combine(m0, static), jax.tree.map(lambda a: a[0], y0), save_times, **kw
-                )
-            )
+            jax.block_until_ready(jf.simulate(_combine(m0, static), jax.tree.map(lambda a: a[0], y0), save_times, **kw))
             single = time.perf_counter() - t0
         models = [_combine(jax.tree.map(lambda a, i=i: a[i], dynamic), static) for i in range(b)]
         states = [jax.tree.map(lambda a, i=i: a[i], y0) for i in range(b)]
         singles = [
-            jax.block_until_ready(jf.simulate(m, y, save_times, **kw))
-            for m, y in zip(models, states, strict=True)
+            jax.block_until_ready(jf.simulate(m, y, save_times, **kw)) for m, y in zip(models, states, strict=True)
         ]
         for i, s in enumerate(singles):  # check before reporting a speed
             np.testing.assert_allclose(

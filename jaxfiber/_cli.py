@@ -8,13 +8,15 @@
     jaxfiber sweep SCENE --vary KEY=V1,V2,... [--vary ...] [-o SWEEP.h5] ...
 
 This entry point is the one place outside tests and notebooks that changes JAX's configuration: it
-enables float64, which simulations need (see the package docstring). Errors print one line and exit
+enables float64, which simulations need (see the package docstring), and runs CPU kernels single-threaded
+unless `XLA_FLAGS` / `OPENBLAS_NUM_THREADS` are set (`prefer_single_threaded_cpu`). Errors print one line and exit
 with status 2; a simulation that fails exits with status 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 EXIT_FAILED_RUN = 1
@@ -114,9 +116,22 @@ def _sweep(args) -> int:
 COMMANDS = {"run": _run, "plot": _plot, "scene": _scene, "study": _study, "fit": _fit, "sweep": _sweep}
 
 
+def prefer_single_threaded_cpu() -> None:
+    """Run XLA's CPU kernels and the LAPACK/OpenBLAS calls behind the Cholesky factorisations on one thread,
+    unless the user chose (`XLA_FLAGS`, `OPENBLAS_NUM_THREADS` set). Measured on a shared 2-core machine
+    (benchmarks/README.md, "Threads"): with default threading small FTS solves and whole runs stalled 10–100×
+    under load; single-threaded they did not. Acts only before the first JAX computation of the process."""
+    import jax._src.xla_bridge as xb
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if "XLA_FLAGS" not in os.environ and not xb.backends_are_initialized():
+        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
 def main(argv=None) -> int:
     """Entry point of the `jaxfiber` command; returns the exit status."""
     args = _parser().parse_args(argv)
+    prefer_single_threaded_cpu()
     import jax
 
     jax.config.update("jax_enable_x64", True)  # simulations need float64; the library itself never does this

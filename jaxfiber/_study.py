@@ -688,16 +688,6 @@ def _plot_stiff(rows, path):
 # Command line
 
 
-def _prefer_single_threaded_cpu():
-    """On a shared CPU, XLA's multi-threaded Eigen kernels stall under contention (measured 10–40× slower small
-    linear solves inside the adaptive loop); use one intra-op thread unless the user set XLA_FLAGS. Only acts
-    before the first JAX computation."""
-    import jax._src.xla_bridge as xb
-
-    if "XLA_FLAGS" not in os.environ and not xb.backends_are_initialized():
-        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-
-
 STUDIES = {"rigid": study_rigid, "flexible": study_flexible, "stiff-limit": study_stiff_limit}
 
 
@@ -716,7 +706,6 @@ def _add_arguments(p):
 
 def run_study_command(args) -> int:
     """Run the study named by parsed `args` (`which`, `out`, `quick`); float64 must already be on."""
-    _prefer_single_threaded_cpu()
     names = list(STUDIES) if args.which == "all" else [args.which]
     for name in names:
         t = time.perf_counter()
@@ -730,6 +719,9 @@ def study_main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="jaxfiber study", description="Rheology studies of single fibers in shear.")
     _add_arguments(p)
     args = p.parse_args(argv)
+    from ._cli import prefer_single_threaded_cpu
+
+    prefer_single_threaded_cpu()
     jax.config.update("jax_enable_x64", True)  # an entry point: simulations need float64
     return run_study_command(args)
 

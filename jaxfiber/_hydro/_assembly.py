@@ -45,8 +45,21 @@ def fts_matrix(x, bead_radius, viscosity):
     return _field_major(blocks, FTS_FIELDS)
 
 
+AUTO_CHUNK_PAIRS = 32768
+"""`chunk_size=None` takes min(128, max(8, AUTO_CHUNK_PAIRS // N)) target beads per batch: the per-pair temporaries
+of a batch then stay near cache size (measured, FTS on a 2-core CPU: N = 1000 / 2000 / 4000 1.6–1.9× faster than
+batches of 128; N ≤ 300 unchanged; FT insensitive)."""
+
+
+def auto_chunk_size(n_beads: int) -> int:
+    """Target beads per batch of the matrix-free mat-vec when `chunk_size` is `None`."""
+    return min(128, max(8, AUTO_CHUNK_PAIRS // max(n_beads, 1)))
+
+
 def _rowwise(pair_fn, x, sources, chunk_size):
-    """Σ_β pair_fn(x_α − x_β, sources_β) for every α; memory O(chunk_size · N)."""
+    """Σ_β pair_fn(x_α − x_β, sources_β) for every α; memory O(chunk_size · N) (`None`: `auto_chunk_size`)."""
+    if chunk_size is None:
+        chunk_size = auto_chunk_size(x.shape[0])
 
     def one_target(xa):
         out = jax.vmap(lambda xb, *src: pair_fn(xa - xb, *src))(x, *sources)

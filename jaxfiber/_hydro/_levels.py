@@ -290,7 +290,7 @@ class _Interacting(AbstractHydrodynamics):
     """Shared machinery of the FT and FTS levels (dense or matrix-free)."""
 
     matrix_free: eqx.AbstractVar[bool]
-    chunk_size: eqx.AbstractVar[int]
+    chunk_size: eqx.AbstractVar[int | None]
     rtol: eqx.AbstractVar[float | None]
     atol: eqx.AbstractVar[float | None]
     max_steps: eqx.AbstractVar[int]
@@ -318,7 +318,8 @@ class ForceTorque(_Interacting):
 
     Attributes:
         matrix_free: use the O(N)-memory mat-vec (and CG for rigid-body solves) instead of dense matrices.
-        chunk_size: target beads per batch in the mat-vec (memory ∝ chunk_size·N).
+        chunk_size: target beads per batch in the mat-vec (memory ∝ chunk_size·N); `None` (default):
+            min(128, max(8, 32768 // N)), measured 1.6–1.9× faster than 128 at FTS for N ≥ 1000.
         rtol, atol, max_steps: conjugate-gradient settings for matrix-free solves (`None`: 1e-12 in float64,
             ~6e-6 in float32).
     """
@@ -326,7 +327,7 @@ class ForceTorque(_Interacting):
     name: ClassVar[str] = "ft"
     n_per_bead: ClassVar[int] = 6
     matrix_free: bool = eqx.field(static=True, default=False)
-    chunk_size: int = eqx.field(static=True, default=128)
+    chunk_size: int | None = eqx.field(static=True, default=None)
     rtol: float | None = eqx.field(static=True, default=None)
     atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=10_000)
@@ -372,7 +373,7 @@ class ForceTorqueStresslet(_Interacting):
     name: ClassVar[str] = "fts"
     n_per_bead: ClassVar[int] = 11
     matrix_free: bool = eqx.field(static=True, default=False)
-    chunk_size: int = eqx.field(static=True, default=128)
+    chunk_size: int | None = eqx.field(static=True, default=None)
     rtol: float | None = eqx.field(static=True, default=None)
     atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=10_000)
