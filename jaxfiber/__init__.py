@@ -46,11 +46,13 @@ from ._flow import (
 )
 from ._hydro import (
     AbstractHydrodynamics as AbstractHydrodynamics,
+    BodyFrameResponse as BodyFrameResponse,
     ForceTorque as ForceTorque,
     ForceTorqueStresslet as ForceTorqueStresslet,
     FreeDrain as FreeDrain,
     MobilityResult as MobilityResult,
     RigidBodyResult as RigidBodyResult,
+    body_frame_response as body_frame_response,
     ft_matrix as ft_matrix,
     fts_matrix as fts_matrix,
     rigid_body_response as rigid_body_response,

@@ -20,7 +20,10 @@ from ._hydro import as_hydrodynamics
 
 
 def psm_stiffness(youngs_modulus, shear_modulus, bead_radius):
-    """PSM spring constants from moduli (force/length²): $k_s = \\pi a E/2$, $k_b = \\pi a^3 E/8$, $k_t = \\pi a^3 G/4$."""
+    """PSM spring constants from moduli (force/length²).
+
+    $k_s = \\pi a E/2$ (force/length), $k_b = \\pi a^3 E/8$, $k_t = \\pi a^3 G/4$ (force·length).
+    """
     a = bead_radius
     return np.pi * a * youngs_modulus / 2, np.pi * a**3 * youngs_modulus / 8, np.pi * a**3 * shear_modulus / 4
 
@@ -84,9 +87,23 @@ def flexible_fiber(
 
 
 def rigid_fiber(
-    body_positions, *, bead_radius, viscosity, flow=None, hydrodynamics="fts", body_force=None, dtype=None
+    body_positions,
+    *,
+    bead_radius,
+    viscosity,
+    flow=None,
+    hydrodynamics="fts",
+    body_force=None,
+    body_frame=True,
+    dtype=None,
 ):
     """A `RigidFiber` of beads at `body_positions` `(N, 3)` (length; centred on their mean).
+
+    `bead_radius` $a$ (length), `viscosity` $\\eta$ (force·time/length²), `flow` a `LinearFlow` or `None`,
+    `body_force` (3,) a constant force per bead (force). `body_frame=True` (default) precomputes the body-frame
+    response once (`RigidFiber.body_response`: one mobility solve for 11 right-hand sides, here), so that every
+    later right-hand side costs O(N); `False` keeps the direct path (a mobility assembly and solve at every
+    state). Works with traced `bead_radius`/`viscosity` (a build inside `jit`/`grad`/`vmap`).
 
     Returns:
         `(model, state)` with the state at the body's own frame (centre at the mean, identity orientation).
@@ -103,4 +120,6 @@ def rigid_fiber(
         flow=flow,
         body_force=None if body_force is None else arr(body_force),
     )
+    if body_frame:
+        model = model.with_body_response()
     return model, RigidState(arr(center), arr([1.0, 0, 0, 0]))

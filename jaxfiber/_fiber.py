@@ -32,8 +32,9 @@ from jaxtyping import Array, Float
 from ._energy import AbstractEnergy
 from ._flow import LinearFlow, quiescent
 from ._hydro import AbstractHydrodynamics
-from ._hydro._levels import spd_solve
-from ._rotation import conjugate, from_matrix, from_rotation_vector, multiply, normalize, rotate
+from ._hydro._body_frame import BodyFrameResponse, body_frame_response
+from ._hydro._levels import RigidBodyResult, spd_solve
+from ._rotation import conjugate, from_matrix, from_rotation_vector, multiply, normalize, rotate, to_matrix
 
 
 class FiberState(eqx.Module):
@@ -115,7 +116,10 @@ class NonSlip(eqx.Module):
 
 
 def generalized_forces(energy_fn, positions, orientations):
-    """Forces `(N, 3)` and torques `(N, 3)` of an energy `U(x, q)`: $-\\partial U/\\partial x$, $-\\partial U/\\partial\\phi$."""
+    """Forces `(N, 3)` and torques `(N, 3)` of an energy `U(x, q)`.
+
+    $-\\partial U/\\partial x$ and $-\\partial U/\\partial\\phi$ ($\\phi$: lab-frame rotation of each bead).
+    """
 
     def u(x, phi):
         return energy_fn(x, multiply(from_rotation_vector(phi), orientations))
@@ -221,12 +225,22 @@ class FlexibleFiber(eqx.Module):
 
 
 class RigidFiber(eqx.Module):
-    """Rigid fiber: beads at fixed body-frame offsets from the centre, moved by the rigid-body response.
+    r"""Rigid fiber: beads at fixed body-frame offsets from the centre, moved by the rigid-body response.
+
+    Two paths give the same `RigidBodyResult` (to round-off, ~1e-13 relative in float64):
+
+    * **body frame** (`body_response` set; what `rigid_fiber` and scenes build): the response precomputed once
+      in the body frame (`BodyFrameResponse`, 11 unit inputs) is combined and turned to the lab frame at each
+      state, O(N) work per right-hand side instead of a mobility assembly and solve (see `_hydro._body_frame`).
+    * **direct** (`body_response=None`): `hydrodynamics.rigid_body` at the lab bead positions, every call.
 
     Attributes:
         body_positions: `(N, 3)` bead offsets in the body frame (mean zero), length.
         hydrodynamics, bead_radius, viscosity, flow: as `FlexibleFiber`.
         body_force: force on each bead `(3,)` (force), or `None`.
+        body_response: the precomputed `BodyFrameResponse` of `body_positions` at `bead_radius` (per unit
+            viscosity, so `viscosity` may change freely), or `None` for the direct path. It must be recomputed
+            (`with_body_response`) when `body_positions`, `bead_radius` or `hydrodynamics` change.
     """
 
     body_positions: Float[Array, "n 3"]
@@ -235,25 +249,46 @@ class RigidFiber(eqx.Module):
     viscosity: Array = eqx.field(converter=jnp.asarray)
     flow: LinearFlow | None = None
     body_force: Array | None = None
+    body_response: BodyFrameResponse | None = None
+
+    def with_body_response(self) -> RigidFiber:
+        """The same model with its body-frame response (re)computed from its current beads and radius."""
+        response = body_frame_response(self.body_positions, self.hydrodynamics, self.bead_radius)
+        return eqx.tree_at(lambda m: m.body_response, self, response, is_leaf=lambda v: v is None)
 
     def bead_positions(self, state: RigidState):
+        """Lab bead positions `(N, 3)` (length): $x_c + R(q) b_i$."""
         return state.center + rotate(normalize(state.orientation), self.body_positions)
 
-    def response(self, state: RigidState):
+    def _load(self, dtype):
+        """Total external force `(3,)` and torque about the bead mean `(3,)` (zero: a uniform force per bead)."""
+        n = self.body_positions.shape[0]
+        if self.body_force is None:
+            return jnp.zeros(3, dtype), jnp.zeros(3, dtype)
+        return n * self.body_force.astype(dtype), jnp.zeros(3, dtype)
+
+    def response(self, state: RigidState) -> RigidBodyResult:
+        """Rigid motion, particle stresslet and bead loads at `state` (body-frame path when precomputed)."""
+        if self.body_response is None:
+            return self.direct_response(state)
+        dtype = state.center.dtype
+        flow = self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
+        rotation = to_matrix(state.orientation)
+        center = jnp.mean(self.bead_positions(state), axis=0)
+        force, torque = self._load(dtype)
+        return self.body_response.lab_result(rotation, center, flow, self.viscosity, force, torque)
+
+    def direct_response(self, state: RigidState) -> RigidBodyResult:
+        """`response` by a mobility assembly and solve at the lab bead positions (the reference path)."""
         x = self.bead_positions(state)
         dtype = x.dtype
         flow = self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
-        n = x.shape[0]
-        if self.body_force is not None:
-            g = self.body_force.astype(dtype)
-            force = n * g
-            torque = jnp.cross(jnp.sum(x - jnp.mean(x, 0), 0), g)
-        else:
-            force = torque = jnp.zeros(3, dtype)
+        force, torque = self._load(dtype)
         a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
         return self.hydrodynamics.rigid_body(x, flow, a, eta, force, torque, check=False)
 
     def vector_field(self, t, state: RigidState) -> RigidState:
+        """$d(x_c, q)/dt = (U, \\tfrac12(0, \\Omega)\\otimes q)$."""
         r = self.response(state)
         omega = jnp.concatenate([jnp.zeros_like(r.angular_velocity[:1]), r.angular_velocity])
         return RigidState(r.velocity, 0.5 * multiply(omega, state.orientation))
@@ -318,9 +353,7 @@ def helix_positions(n_beads, bond_length, radius, pitch):
 
     lo, hi = 1e-12, np.pi
     if chord(hi) < 0:
-        raise ValueError(
-            f"helix radius {radius} and pitch {pitch} are too small for bond length {bond_length}."
-        )
+        raise ValueError(f"helix radius {radius} and pitch {pitch} are too small for bond length {bond_length}.")
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if chord(mid) < 0 else (lo, mid)

@@ -165,7 +165,11 @@ def simulate(
                 "cannot be met reliably; enable jax_enable_x64 for accurate simulation.",
                 stacklevel=2,
             )
-        controller = dfx.PIDController(rtol=rtol, atol=atol)
+        # Implicit solvers interpolate between steps with a third-order Hermite polynomial, which leaves saved
+        # states of a stiff fiber off its constraints (measured: saved bond strain 6e-5 at k_s a²/k_b = 1e6, where
+        # the solver's own states have the quasi-static 3e-7); stepping to every save time saves those states.
+        step_ts = save_times if issubclass(SOLVERS[solver][0], dfx.AbstractImplicitSolver) else None
+        controller = dfx.PIDController(rtol=rtol, atol=atol, step_ts=step_ts)
     if dt0 is not None:
         dt0 = jnp.asarray(dt0, dtype=dtype)
     if adjoint not in ADJOINTS:

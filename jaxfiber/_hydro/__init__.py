@@ -7,6 +7,7 @@ from ._api import (
 )
 from ._assembly import ft_matrix as ft_matrix, fts_matrix as fts_matrix
 from ._basis import from_five as from_five, to_five as to_five
+from ._body_frame import BodyFrameResponse as BodyFrameResponse, body_frame_response as body_frame_response
 from ._levels import (
     AbstractHydrodynamics as AbstractHydrodynamics,
     ForceTorque as ForceTorque,
