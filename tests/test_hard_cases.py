@@ -281,15 +281,10 @@ def test_long_rigid_chain_keeps_its_jeffery_period_for_20_periods(level):
     _assert_no_period_drift(level)
 
 
-def _rotating_run(level, periods):
-    """A soft N = 100 chain (k_b = ηwa³) centred on the axis of a pure rotation (w = 1, no strain).
-
-    The exact motion is rigid co-rotation with zero elastic and hydrodynamic forces at every level: bond
-    lengths, quaternion norms and the rotation period 2π/w are exact, so anything else is numerical drift
-    (tsit5 rtol 1e-8; the soft bonds barely resist a drift in length). Returns (solution, model).
-    """
+def _soft_chain_in_pure_rotation(level):
+    """A soft N = 100 chain (k_b = ηwa³, k_s = 4ηw a, straight) in the pure rotation u = w e_z × x, w = 1."""
     flow = jf.LinearFlow(np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
-    model, rest = flexible_fiber(
+    return flexible_fiber(
         straight_positions(N_LONG, 2 * A),
         bead_radius=A,
         viscosity=1.0,
@@ -299,6 +294,16 @@ def _rotating_run(level, periods):
         flow=flow,
         hydrodynamics=level,
     )
+
+
+def _rotating_run(level, periods):
+    """A soft N = 100 chain (k_b = ηwa³) centred on the axis of a pure rotation (w = 1, no strain).
+
+    The exact motion is rigid co-rotation with zero elastic and hydrodynamic forces at every level: bond
+    lengths, quaternion norms and the rotation period 2π/w are exact, so anything else is numerical drift
+    (tsit5 rtol 1e-8; the soft bonds barely resist a drift in length). Returns (solution, model).
+    """
+    model, rest = _soft_chain_in_pure_rotation(level)
     ts = jnp.linspace(0, periods * 2 * np.pi, 8 * periods + 1)
     sol = simulate(model, rest, ts, rtol=1e-8, atol=1e-10, max_steps=100_000)
     ok, msg = result_message(sol)
@@ -326,17 +331,7 @@ def test_long_flexible_chain_in_pure_rotation_has_no_spurious_motion(level):
     """N = 100 flexible chain rotated 0.7 rad and spun with the fluid: at every level the model's velocities
     are exactly the rigid co-rotation (1e-10 of the fastest bead), with vanishing elastic and constraint
     forces: nothing at N = 100 (not the 1100² FTS solve either) feeds a drift."""
-    flow = jf.LinearFlow(np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]))
-    model, rest = flexible_fiber(
-        straight_positions(N_LONG, 2 * A),
-        bead_radius=A,
-        viscosity=1.0,
-        stretch_stiffness=4.0,
-        bend_stiffness=1.0,
-        twist_stiffness=1 / 1.3,
-        flow=flow,
-        hydrodynamics=level,
-    )
+    model, rest = _soft_chain_in_pure_rotation(level)
     turn = from_rotation_vector(jnp.asarray([0.0, 0.0, 0.7]))
     state = FiberState(
         rest.positions @ jnp.asarray(_rotation_z(0.7)).T,
