@@ -17,13 +17,12 @@ $E^* = E/(\eta\dot\gamma)$ (PSM / Forgacs–Mason style, physics.md §1.4); with
 effective stiffness of Switzer & Klingenberg is $S_{eff} = EI/(\eta\dot\gamma L^4) = (\pi/64)E^*/N^4$
 (`effective_stiffness`), and the bond bending constant is $k_b/(\eta\dot\gamma a^3) = (\pi/8)E^*$.
 
-Run from Python (`study_rigid(out_dir, quick=True)`) or as `study_main(["rigid", "--out", DIR, "--quick"])`
-(the command-line entry enables float64). All three need float64 (`jax.config.update("jax_enable_x64", True)`).
+Run from Python (`study_rigid(out_dir, quick=True)`) or as `jaxfiber study rigid --out DIR --quick`
+(the command line enables float64). All three need float64 (`jax.config.update("jax_enable_x64", True)`).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 import time
@@ -181,8 +180,9 @@ def study_rigid(out_dir, quick: bool = False, *, n_beads=None, levels=LEVELS, n_
             rows.append(row)
             if verbose:
                 print(
-                    f"rigid N={n:2d} {level:10s} γ̇T={row['period_strain']:9.4f} r_e={row['effective_aspect_ratio']:7.4f}"
-                    f" ⟨[η]⟩={row['intrinsic_viscosity']:8.4f} ⟨[N1]⟩={row['n1']:+.1e} ({row['seconds']:.1f} s)",
+                    f"rigid N={n:2d} {level:10s} γ̇T={row['period_strain']:9.4f} "
+                    f"r_e={row['effective_aspect_ratio']:7.4f} ⟨[η]⟩={row['intrinsic_viscosity']:8.4f} "
+                    f"⟨[N1]⟩={row['n1']:+.1e} ({row['seconds']:.1f} s)",
                     flush=True,
                 )
     _write_csv(os.path.join(out_dir, "rigid.csv"), rows)
@@ -712,19 +712,3 @@ def run_study_command(args) -> int:
         STUDIES[name](args.out, quick=args.quick)
         print(f"study {name}: {time.perf_counter() - t:.1f} s → {args.out}", flush=True)
     return 0
-
-
-def study_main(argv=None) -> int:
-    """`study_main(["rigid", "--out", DIR, "--quick"])`: enables float64 (an entry point), then runs the study."""
-    p = argparse.ArgumentParser(prog="jaxfiber study", description="Rheology studies of single fibers in shear.")
-    _add_arguments(p)
-    args = p.parse_args(argv)
-    from ._cli import prefer_single_threaded_cpu
-
-    prefer_single_threaded_cpu()
-    jax.config.update("jax_enable_x64", True)  # an entry point: simulations need float64
-    return run_study_command(args)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(study_main())
