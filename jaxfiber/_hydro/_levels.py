@@ -25,7 +25,9 @@ from jaxtyping import Array, Float
 
 from .._flow import LinearFlow
 from ._assembly import ft_apply_all, ft_matrix, fts_apply_all, fts_matrix
+from . import _linalg
 from ._basis import from_five, to_five
+from ._linalg import cho_solve as cho_solve
 
 
 class MobilityResult(eqx.Module):
@@ -86,45 +88,16 @@ class LinearResponse(eqx.Module):
         return -from_five((self.s_const - self.s_map @ f).reshape(n, 5))
 
 
-@jax.custom_jvp
-def _spd_solve(a, b):
-    return cho_solve(jnp.linalg.cholesky(a), b)
-
-
-@_spd_solve.defjvp
-def _spd_solve_jvp(primals, tangents):
-    # d(A⁻¹b) = A⁻¹(db − dA·x), reusing one factor: under jacfwd/vmap the tangents then batch as extra
-    # right-hand sides of one triangular solve instead of batched factorisations (measured ~10× faster on CPU).
-    a, b = primals
-    da, db = tangents
-    chol = jnp.linalg.cholesky(a)
-    x = cho_solve(chol, b)
-    return x, cho_solve(chol, db - da @ x)
-
-
 def spd_solve(a, b, what: str, check: bool = True):
     """Solve $A z = b$ for symmetric positive definite `a` (Cholesky); an error, not NaN, if it is not SPD.
 
     `check=False` (inside time integration) lets a failure show as non-finite values instead, which the
     integrator turns into a reported status while keeping the states computed before it.
     """
-    z = _spd_solve(a, b)
+    z = _linalg.spd_solve(a, b)
     if not check:
         return z
     return eqx.error_if(z, ~jnp.all(jnp.isfinite(z)), f"{what} is not positive definite (Cholesky failed).")
-
-
-def cho_solve(chol, b):
-    """Solve $L L^T z = b$ for a lower Cholesky factor $L$ (`b` a vector or a matrix of columns).
-
-    Two triangular solves; measured ~100× faster on CPU than `jax.scipy.linalg.cho_solve` for many right-hand
-    sides at these sizes (jax 0.10).
-    """
-    vec = b.ndim == 1
-    bb = b[:, None] if vec else b
-    y = jax.lax.linalg.triangular_solve(chol, bb, left_side=True, lower=True)
-    z = jax.lax.linalg.triangular_solve(chol, y, left_side=True, lower=True, transpose_a=True)
-    return z[:, 0] if vec else z
 
 
 def sym0(a):
