@@ -341,7 +341,7 @@ def run_floor(n, repeats, env, log):
         checks[path] = holder.get("err")
     floor = timings["cholesky_solve"]
     m5 = 5 * n
-    flops = {  # assembly: XLA's count for the vmapped pair block × N²; Cholesky m³/3, two solves 2m²
+    flops = {  # assembly: XLA's count for `fts_matrix` per pair × N²; Cholesky m³/3, two solves 2m²
         "dense_assembly": assembly_flops_per_pair() * n * n,
         "cholesky": m5**3 / 3,
         "cholesky_solve": m5**3 / 3 + 2 * m5**2,
@@ -368,13 +368,12 @@ def run_floor(n, repeats, env, log):
 
 
 def assembly_flops_per_pair() -> float:
-    """XLA's flop count of the dense 11×11 FTS pair block, per pair (vmapped over 64 pairs)."""
-    m = 64
-    d = jnp.tile(jnp.asarray([2.1, 0.3, 0.1]), (m, 1))
-    fn = jax.vmap(lambda d: fts_block(d, BEAD_RADIUS, VISCOSITY))
-    cost = jax.jit(fn).lower(d).compile().cost_analysis()
+    """XLA's flop count of the dense 11N×11N FTS assembly (`fts_matrix`), per pair (N = 64)."""
+    n = 64
+    x = jnp.asarray(fiber(n))
+    cost = jax.jit(lambda x: fts_matrix(x, BEAD_RADIUS, VISCOSITY)).lower(x).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
-    return float(cost["flops"]) / m
+    return float(cost["flops"]) / n**2
 
 
 def flops_per_pair(level) -> float:

@@ -1,4 +1,4 @@
-"""Dense assembly (nested vmap over bead pairs) and O(N)-memory matrix-free mat-vecs.
+"""Dense assembly (elementwise over `(N, N)` pair fields) and O(N)-memory matrix-free mat-vecs.
 
 Layout of every generalized vector and matrix here is field-major, bead-major inside a field:
 `[U_1, …, U_N, Ω_1, …, Ω_N, E_1, …, E_N]` with U, Ω 3-vectors and E (or S) 5-vectors in the basis of `_basis`.
@@ -9,40 +9,108 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._pair import ft_apply, ft_block, fts_apply, fts_block
+from ._pair import ft_apply, fts_apply, fts_coefficients, fts_fields, geometry_fields
 
 FT_FIELDS = (3, 3)
 FTS_FIELDS = (3, 3, 5)
 
 
-def _field_major(blocks, fields):
-    """`(N, N, k, k)` pair blocks → `(kN, kN)` field-major matrix."""
-    n = blocks.shape[0]
-    offsets = [sum(fields[:i]) for i in range(len(fields))]
-    rows = []
-    for oi, ni in zip(offsets, fields, strict=True):
-        row = []
-        for oj, nj in zip(offsets, fields, strict=True):
-            b = blocks[:, :, oi : oi + ni, oj : oj + nj]
-            row.append(b.transpose(0, 2, 1, 3).reshape(n * ni, n * nj))
-        rows.append(row)
-    return jnp.block(rows)
+def pair_fields(x, bead_radius, viscosity):
+    """Per-pair fields of all bead pairs as `(N, N)` arrays ($d_{\\alpha\\beta} = x_\\alpha - x_\\beta$).
+
+    Returns the unit-vector components `(ex, ey, ez)` and the coefficients of `_pair.fts_coefficients`; every entry
+    of every pair block is a short elementwise expression of these (`_pair.fts_fields`).
+    """
+    d = [x[:, None, k] - x[None, :, k] for k in range(3)]
+    e, rho = geometry_fields(*d, bead_radius)
+    return e, fts_coefficients(rho, bead_radius, viscosity)
 
 
-def _pair_displacements(x):
-    return x[:, None, :] - x[None, :, :]
+def _block(rows):
+    """Entries `rows[i][j]` (each `(N, N)` over pairs α, β, or `None` for zero) → the `(k_i N, k_j N)` field block.
+
+    One stack, so XLA writes the block in a single fused loop straight into bead-major order (row k_i α + i).
+    """
+    like = next(v for row in rows for v in row if v is not None)
+    n = like.shape[0]
+    rows = [[jnp.zeros_like(like) if v is None else v for v in row] for row in rows]
+    stacked = jnp.stack([jnp.stack(row, axis=-1) for row in rows], axis=1)  # (N, k_i, N, k_j)
+    return stacked.reshape(n * len(rows), n * len(rows[0]))
+
+
+def _assemble(grid):
+    """A grid of blocks → one matrix, each block written in place into a zero matrix.
+
+    Measured (N = 400, FTS, one thread) ~1.4× faster than `jnp.block`, whose nested concatenations XLA copies.
+    """
+    heights = [row[0].shape[0] for row in grid]
+    widths = [b.shape[1] for b in grid[0]]
+    out = jnp.zeros((sum(heights), sum(widths)), grid[0][0].dtype)
+    r0 = 0
+    for row, h in zip(grid, heights, strict=True):
+        c0 = 0
+        for b, w in zip(row, widths, strict=True):
+            out = jax.lax.dynamic_update_slice(out, b, (r0, c0))
+            c0 += w
+        r0 += h
+    return out
+
+
+def _split(rows, row_sizes, col_sizes):
+    """Entry rows of a multi-field block → the grid of single-field blocks."""
+    grid, r0 = [], 0
+    for nr in row_sizes:
+        c0, grid_row = 0, []
+        for nc in col_sizes:
+            grid_row.append(_block([row[c0 : c0 + nc] for row in rows[r0 : r0 + nr]]))
+            c0 += nc
+        grid.append(grid_row)
+        r0 += nr
+    return grid
+
+
+_FIELDS = {"uu": ((3, 3), (3, 3)), "us": ((3, 3), (5,)), "su": ((5,), (3, 3)), "ss": ((5,), (5,))}
+
+
+def fts_blocks(x, bead_radius, viscosity, blocks=("uu", "us", "su", "ss")):
+    """Field blocks of the grand mobility: `{"uu": (6N, 6N), "us": (6N, 5N), "su": (5N, 6N), "ss": (5N, 5N)}`.
+
+    Only the requested blocks are formed. Each entry of the 11×11 pair block is an elementwise expression of
+    `(N, N)` arrays, stacked straight into the field-major order: no per-pair small matrices, no transposes.
+    """
+    e, k = pair_fields(x, bead_radius, viscosity)
+    return fts_blocks_from_fields(fts_fields(e, k, blocks), blocks)
+
+
+def fts_blocks_from_fields(fields, blocks):
+    """`fts_blocks` from the entry rows of `_pair.fts_fields`."""
+    return {name: _assemble(_split(fields[name], *_FIELDS[name])) for name in blocks}
 
 
 def ft_matrix(x, bead_radius, viscosity):
     """Dense 6N×6N force–torque mobility (generalized RPY, overlap-regularised)."""
-    blocks = jax.vmap(jax.vmap(lambda d: ft_block(d, bead_radius, viscosity)))(_pair_displacements(x))
-    return _field_major(blocks, FT_FIELDS)
+    return fts_blocks(x, bead_radius, viscosity, ("uu",))["uu"]
 
 
 def fts_matrix(x, bead_radius, viscosity):
     """Dense 11N×11N grand mobility (generalized RPY, overlap-regularised)."""
-    blocks = jax.vmap(jax.vmap(lambda d: fts_block(d, bead_radius, viscosity)))(_pair_displacements(x))
-    return _field_major(blocks, FTS_FIELDS)
+    e, k = pair_fields(x, bead_radius, viscosity)
+    f = fts_fields(e, k)
+    rows = [f["uu"][r] + f["us"][r] for r in range(6)] + [f["su"][r] + f["ss"][r] for r in range(5)]
+    return _assemble(_split(rows, FTS_FIELDS, FTS_FIELDS))
+
+
+def field_matvec(rows, columns):
+    """`Σ_β Σ_j rows[i][j](α, β) · columns[j](β)` as an `(N, k)` array: `(N, N)` entries, `(N,)` columns.
+
+    The dense block-times-vector product without forming the block: one fused multiply–reduce for all k row
+    components (stacked on a middle axis, measured 2× faster than one reduction per component at N = 100).
+    """
+    terms = []
+    for row in rows:
+        products = [v * c[None, :] for v, c in zip(row, columns, strict=True) if v is not None]
+        terms.append(sum(products[1:], products[0]))
+    return jnp.sum(jnp.stack(terms, axis=1), axis=2)
 
 
 AUTO_CHUNK_PAIRS = 32768

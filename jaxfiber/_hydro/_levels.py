@@ -24,10 +24,20 @@ import lineax as lx
 from jaxtyping import Array, Float
 
 from .._flow import LinearFlow
-from ._assembly import ft_apply_all, ft_matrix, fts_apply_all, fts_matrix
 from . import _linalg
+from ._assembly import (
+    field_matvec,
+    ft_apply_all,
+    ft_matrix,
+    fts_apply_all,
+    fts_blocks,
+    fts_blocks_from_fields,
+    fts_matrix,
+    pair_fields,
+)
 from ._basis import from_five, to_five
 from ._linalg import cho_solve as cho_solve
+from ._pair import fts_fields
 
 
 class MobilityResult(eqx.Module):
@@ -324,13 +334,9 @@ class ForceTorque(_Interacting):
         if self.matrix_free:
             u, w = ft_apply_all(x, forces, torques, bead_radius, viscosity, self.chunk_size)
         else:
-            uw = self.matrix(x, bead_radius, viscosity) @ jnp.concatenate(
-                [forces.reshape(-1), torques.reshape(-1)]
-            )
+            uw = self.matrix(x, bead_radius, viscosity) @ jnp.concatenate([forces.reshape(-1), torques.reshape(-1)])
             u, w = uw[: 3 * n].reshape(n, 3), uw[3 * n :].reshape(n, 3)
-        return MobilityResult(
-            u + flow.velocity(x), w + flow.angular_velocity, jnp.zeros((n, 3, 3), x.dtype)
-        )
+        return MobilityResult(u + flow.velocity(x), w + flow.angular_velocity, jnp.zeros((n, 3, 3), x.dtype))
 
 
 class ForceTorqueStresslet(_Interacting):
@@ -374,29 +380,29 @@ class ForceTorqueStresslet(_Interacting):
             s = _cg_solve(mss, -e_inf - e_ft.reshape(-1), e_inf, self.rtol, self.atol, self.max_steps)
             u, w, _ = app(forces, torques, s.reshape(n, 5))
         else:
-            m = self.matrix(x, bead_radius, viscosity)
-            k = 6 * n
-            ft = jnp.concatenate([forces.reshape(-1), torques.reshape(-1)])
-            s = spd_solve(m[k:, k:], -e_inf - m[k:, :k] @ ft, "FTS stresslet block M_ss")
-            uw = m[:k, :k] @ ft + m[:k, k:] @ s
-            u, w = uw[: 3 * n].reshape(n, 3), uw[3 * n :].reshape(n, 3)
-        return MobilityResult(
-            u + flow.velocity(x), w + flow.angular_velocity, -from_five(s.reshape(n, 5))
-        )
-
+            # Only M_ss is formed; the products with M_su, M_uu and M_us are fused multiply–reduces over the
+            # (N, N) pair fields (the same entries, never written to memory).
+            e, k = pair_fields(x, bead_radius, viscosity)
+            fields = fts_fields(e, k)
+            ft_cols = [forces[:, j] for j in range(3)] + [torques[:, j] for j in range(3)]
+            e_ft = field_matvec(fields["su"], ft_cols).reshape(-1)
+            m_ss = fts_blocks_from_fields(fields, ("ss",))["ss"]
+            s = spd_solve(m_ss, -e_inf - e_ft, "FTS stresslet block M_ss")
+            rows_u = [a + b for a, b in zip(fields["uu"], fields["us"], strict=True)]  # [M_uu M_us] entry rows
+            uw = field_matvec(rows_u, ft_cols + list(s.reshape(n, 5).T))
+            u, w = uw[:, :3], uw[:, 3:]
+        return MobilityResult(u + flow.velocity(x), w + flow.angular_velocity, -from_five(s.reshape(n, 5)))
 
     def linear_response(self, x, flow, bead_radius, viscosity):
         n = x.shape[0]
         k = 6 * n
-        m = self.matrix(x, bead_radius, viscosity)
+        m = fts_blocks(x, bead_radius, viscosity, ("uu", "su", "ss"))  # M_us = M_suᵀ is not formed
         e_inf = jnp.tile(to_five(flow.strain_rate), n)
-        rhs = spd_solve(
-            m[k:, k:], jnp.concatenate([m[k:, :k], e_inf[:, None]], axis=1), "FTS block M_ss", check=False
-        )
+        rhs = spd_solve(m["ss"], jnp.concatenate([m["su"], e_inf[:, None]], axis=1), "FTS block M_ss", check=False)
         s_map, s_e = rhs[:, :k], rhs[:, k]
-        m_eff = m[:k, :k] - m[:k, k:] @ s_map
+        m_eff = m["uu"] - m["su"].T @ s_map
         m_eff = 0.5 * (m_eff + m_eff.T)
-        return LinearResponse(m_eff, -m[:k, k:] @ s_e, -s_e, s_map)
+        return LinearResponse(m_eff, -(s_e @ m["su"]), -s_e, s_map)
 
 
 LEVELS: dict[str, type[AbstractHydrodynamics]] = {
