@@ -74,15 +74,18 @@ def make_solver(name: str, rtol: float = 1e-6, atol: float = 1e-8):
 
     Implicit solvers use a full Newton iteration (Jacobian refreshed each iteration) at the step-size
     controller's tolerances: on stiff fibers diffrax's default chord iteration kept failing and halved the step
-    (measured: 1639 steps, 882 rejected, vs 35 steps, 5 rejected, for k_s a²/k_b = 1e4 over 2 time units).
+    (measured: 1639 steps, 882 rejected, vs 35 steps, 5 rejected, for k_s a²/k_b = 1e4 over 2 time units). Its
+    linear solves are `_hydro._linalg.LoopBatchedLU` (LU that loops over a vmapped batch on CPU, see there).
     """
+    from ._hydro._linalg import LoopBatchedLU
     from ._misc import nearest
 
     if name not in SOLVERS:
         raise ValueError(f"Unknown solver {name!r}; choose one of {sorted(SOLVERS)}.{nearest(name, SOLVERS)}")
     cls, kind = SOLVERS[name]
     if issubclass(cls, dfx.AbstractImplicitSolver):
-        return cls(root_finder=optx.Newton(rtol=rtol, atol=atol)), kind
+        # LU without batched LAPACK calls on CPU: a vmap over implicit runs (a sweep) cannot hang jaxlib's pool.
+        return cls(root_finder=optx.Newton(rtol=rtol, atol=atol, linear_solver=LoopBatchedLU())), kind
     return cls(), kind
 
 

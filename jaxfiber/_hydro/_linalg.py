@@ -23,9 +23,12 @@ All functions are dtype-preserving; shapes `a (n, n)`, `b (n,)` or `(n, k)`.
 
 from __future__ import annotations
 
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
+import lineax as lx
 from jax.custom_batching import custom_vmap
+from lineax._solver.misc import pack_structures, ravel_vector, unravel_solution
 
 
 def _lax_cholesky(a):
@@ -53,7 +56,8 @@ def _batched(custom_fn, lax_fn, axis_size, in_batched, *args):
 
         return jax.lax.map(one, batched)
 
-    return jax.lax.platform_dependent(*args, cpu=loop, default=native), True
+    out = jax.lax.platform_dependent(*args, cpu=loop, default=native)
+    return out, jax.tree.map(lambda _: True, out)
 
 
 @custom_vmap
@@ -150,3 +154,70 @@ def _spd_solve_jvp(primals, tangents):
     lower = cholesky(a)
     x = cho_solve(lower, b)
     return x, cho_solve(lower, db - da @ x)
+
+
+# --- LU, for the Newton iterations of the implicit time integrators (through lineax) -----------------------------
+
+
+@custom_vmap
+def _lu_factor(a):
+    return jax.scipy.linalg.lu_factor(a)
+
+
+@_lu_factor.def_vmap
+def _lu_factor_vmap(axis_size, in_batched, a):
+    return _batched(_lu_factor, jax.scipy.linalg.lu_factor, axis_size, in_batched, a)
+
+
+def _lu_solver(trans):
+    def lax_fn(lu, piv, b):
+        return jax.scipy.linalg.lu_solve((lu, piv), b, trans=trans)
+
+    @custom_vmap
+    def solve(lu, piv, b):
+        return lax_fn(lu, piv, b)
+
+    @solve.def_vmap
+    def rule(axis_size, in_batched, lu, piv, b):
+        if not (in_batched[0] or in_batched[1]):  # one factorisation, a batch of right-hand sides: columns
+            columns = jnp.moveaxis(b, 0, -1).reshape(b.shape[1], -1)
+            z = solve(lu, piv, columns).reshape(*b.shape[1:], axis_size)
+            return jnp.moveaxis(z, -1, 0), True
+        return _batched(solve, lax_fn, axis_size, in_batched, lu, piv, b)
+
+    return solve
+
+
+_LU_SOLVE = {0: _lu_solver(0), 1: _lu_solver(1)}
+
+
+def lu_factor(a):
+    """`jax.scipy.linalg.lu_factor` (`(lu, pivots)`) without batched LAPACK calls on CPU. Not differentiable."""
+    return _lu_factor(jax.lax.stop_gradient(a))
+
+
+def lu_solve(lu_and_pivots, b, trans: int = 0):
+    """`jax.scipy.linalg.lu_solve` without batched LAPACK calls on CPU. Not differentiable (lineax never asks)."""
+    lu, piv = lu_and_pivots
+    return _LU_SOLVE[trans](lu, piv, b)
+
+
+class LoopBatchedLU(lx.LU):
+    """`lineax.LU` whose factorisation and solves never issue batched LAPACK calls on CPU (see the module notes).
+
+    The linear solver of the Newton iterations of the implicit integrators (`_integrate.make_solver`), so that a
+    `vmap` over runs (a sweep) of `kvaerno5` cannot hang the CPU runtime either. Same results as `lineax.LU`.
+    """
+
+    def init(self, operator, options):
+        del options
+        if operator.in_size() != operator.out_size():
+            raise ValueError("`LoopBatchedLU` may only be used for linear solves with square matrices")
+        return lu_factor(operator.as_matrix()), pack_structures(operator), eqxi.Static(False)
+
+    def compute(self, state, vector, options):
+        del options
+        lu_and_piv, packed_structures, transpose = state
+        vector = ravel_vector(vector, packed_structures)
+        solution = lu_solve(lu_and_piv, vector, trans=1 if transpose.value else 0)
+        return unravel_solution(solution, packed_structures), lx.RESULTS.successful, {}
