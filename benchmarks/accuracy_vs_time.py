@@ -49,7 +49,7 @@ import os
 # Small dense solves on a shared 2-core CPU: XLA's multi-threaded Eigen and OpenBLAS's own pool stall under
 # contention (benchmarks/README.md). Single-threaded unless the caller chose otherwise; recorded in every record.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402

@@ -47,7 +47,7 @@ import time
 from pathlib import Path
 
 if "--single-thread" in sys.argv:  # must act before JAX (and NumPy's OpenBLAS) initialise
-    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 import jax

@@ -31,7 +31,7 @@ from pathlib import Path
 # not finished after 10 minutes). Single-threaded unless --default-threads; recorded in every record.
 if "--default-threads" not in sys.argv:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import jax
 

@@ -125,7 +125,7 @@ def prefer_single_threaded_cpu() -> None:
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     if "XLA_FLAGS" not in os.environ and not xb.backends_are_initialized():
-        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
 
 
 def main(argv=None) -> int:
