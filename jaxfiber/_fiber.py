@@ -90,10 +90,15 @@ class NonSlip(eqx.Module):
         return g.reshape(-1)
 
     def jacobian(self, positions, orientations):
-        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N).
+        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N)."""
+        return self.residual_and_jacobian(positions, orientations)[1]
 
-        Each bond's 2×12 block is the forward derivative of $g_b$ along its two beads' translations and
-        infinitesimal rotations, scattered into place (O(N) derivative work).
+    def residual_and_jacobian(self, positions, orientations):
+        """$(g, J)$ in one pass: each bond's value and 2×12 block from one reverse pass of $g_b$ (two cotangents)
+        along its two beads' translations and infinitesimal rotations, scattered into place (O(N) work).
+
+        Reverse rather than forward mode (2 outputs, 12 inputs): measured ~20 % cheaper at N = 10, and so is
+        its own reverse pass, which a trajectory gradient pays at every stage.
         """
         n = positions.shape[0]
         q = normalize(orientations)
@@ -105,14 +110,15 @@ class NonSlip(eqx.Module):
                 return self._bond_residual(x0, x1, rot(p0, q0), rot(p1, q1), tb)
 
             zero = jnp.zeros_like(x0)
-            return jax.jacfwd(g, argnums=(0, 1, 2, 3))(x0, x1, zero, zero)
+            value, pullback = jax.vjp(g, x0, x1, zero, zero)  # rotation vectors 0: value = g_b(x0, x1, q0, q1)
+            return value, jax.vmap(pullback)(jnp.eye(2, dtype=x0.dtype))
 
-        jx0, jx1, jp0, jp1 = jax.vmap(local)(positions[:-1], positions[1:], q[:-1], q[1:], t)
+        g, (jx0, jx1, jp0, jp1) = jax.vmap(local)(positions[:-1], positions[1:], q[:-1], q[1:], t)
         eye = jnp.eye(n, dtype=positions.dtype)
         left, right = eye[:-1], eye[1:]  # (N-1, N) one-hot of each bond's beads
         jx = jnp.einsum("bkc,bn->bknc", jx0, left) + jnp.einsum("bkc,bn->bknc", jx1, right)
         jp = jnp.einsum("bkc,bn->bknc", jp0, left) + jnp.einsum("bkc,bn->bknc", jp1, right)
-        return jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
+        return g.reshape(-1), jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
 
 
 def generalized_forces(energy_fn, positions, orientations):
@@ -195,8 +201,7 @@ class FlexibleFiber(eqx.Module):
         if self.flow is not None:
             u = u + jnp.concatenate([flow.velocity(x).reshape(-1), jnp.tile(flow.angular_velocity, n)])
         if self.non_slip is not None:
-            jac = self.non_slip.jacobian(x, q)
-            g = self.non_slip.residual(x, q)
+            g, jac = self.non_slip.residual_and_jacobian(x, q)
             a_mat = jac @ response.m_eff @ jac.T
             rate = self.non_slip.relaxation_rate.astype(dtype)
             lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix", check=False)
