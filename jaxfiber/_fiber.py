@@ -34,7 +34,7 @@ from ._flow import LinearFlow, quiescent
 from ._hydro import AbstractHydrodynamics
 from ._hydro._body_frame import BodyFrameResponse, body_frame_response
 from ._hydro._levels import RigidBodyResult, spd_solve
-from ._rotation import conjugate, from_matrix, from_rotation_vector, multiply, normalize, rotate, to_matrix
+from ._rotation import conjugate, from_matrix, multiply, normalize, rotate, to_matrix
 
 
 class FiberState(eqx.Module):
@@ -106,8 +106,7 @@ class NonSlip(eqx.Module):
 
         def local(x0, x1, q0, q1, tb):
             def g(x0, x1, p0, p1):
-                rot = lambda p, qq: multiply(from_rotation_vector(p), qq)
-                return self._bond_residual(x0, x1, rot(p0, q0), rot(p1, q1), tb)
+                return self._bond_residual(x0, x1, rotated(p0, q0), rotated(p1, q1), tb)
 
             zero = jnp.zeros_like(x0)
             value, pullback = jax.vjp(g, x0, x1, zero, zero)  # rotation vectors 0: value = g_b(x0, x1, q0, q1)
@@ -121,6 +120,17 @@ class NonSlip(eqx.Module):
         return g.reshape(-1), jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
 
 
+def rotated(phi, q):
+    r"""$q$ turned by the lab-frame rotation vector $\phi$, to first order: $q + \tfrac12 (0, \phi) \otimes q$.
+
+    Only used for derivatives at $\phi = 0$ (torques, the non-slip Jacobian), where it agrees with the exact
+    rotation `from_rotation_vector(phi) ⊗ q` to first order, so the derivatives, and their own derivatives with
+    respect to the state, are the same; it skips the angle's norm, sine, cosine and small-angle branches
+    (measured: the non-slip Jacobian's reverse pass, paid at every stage of a trajectory gradient, ~25 % cheaper).
+    """
+    return q + 0.5 * multiply(jnp.concatenate([jnp.zeros_like(phi[..., :1]), phi], axis=-1), q)
+
+
 def generalized_forces(energy_fn, positions, orientations):
     """Forces `(N, 3)` and torques `(N, 3)` of an energy `U(x, q)`.
 
@@ -128,7 +138,7 @@ def generalized_forces(energy_fn, positions, orientations):
     """
 
     def u(x, phi):
-        return energy_fn(x, multiply(from_rotation_vector(phi), orientations))
+        return energy_fn(x, rotated(phi, orientations))
 
     gx, gphi = jax.grad(u, argnums=(0, 1))(positions, jnp.zeros_like(positions))
     return -gx, -gphi
