@@ -70,31 +70,30 @@ def _cholesky_vmap(axis_size, in_batched, a):
     return _batched(_cholesky, _lax_cholesky, axis_size, in_batched, a)
 
 
-def _trsm_rule(custom_fn, transpose):
+def _as_columns(solve, b, axis_size):
+    """One factor, a batch of right-hand sides `b` `(B, n, ...)`: solved as the columns of one `(n, B·…)` solve."""
+    z = solve(jnp.moveaxis(b, 0, -1).reshape(b.shape[1], -1)).reshape(*b.shape[1:], axis_size)
+    return jnp.moveaxis(z, -1, 0), True
+
+
+def _trsm_solver(transpose):
+    def lax_fn(lower_factor, b):
+        return _lax_trsm(lower_factor, b, transpose)
+
+    @custom_vmap
+    def solve(lower_factor, b):
+        return lax_fn(lower_factor, b)
+
+    @solve.def_vmap
     def rule(axis_size, in_batched, lower_factor, b):
-        factor_batched, _ = in_batched
-        if not factor_batched:  # one factor, a batch of right-hand sides: the columns of one solve
-            n, k = b.shape[1], b.shape[2]
-            columns = jnp.moveaxis(b, 0, 1).reshape(n, axis_size * k)
-            z = custom_fn(lower_factor, columns).reshape(n, axis_size, k)
-            return jnp.moveaxis(z, 1, 0), True
-        return _batched(custom_fn, lambda l, r: _lax_trsm(l, r, transpose), axis_size, in_batched, lower_factor, b)
+        if not in_batched[0]:
+            return _as_columns(lambda r: solve(lower_factor, r), b, axis_size)
+        return _batched(solve, lax_fn, axis_size, in_batched, lower_factor, b)
 
-    return rule
+    return solve
 
 
-@custom_vmap
-def _trsm(lower_factor, b):
-    return _lax_trsm(lower_factor, b, False)
-
-
-@custom_vmap
-def _trsm_transposed(lower_factor, b):
-    return _lax_trsm(lower_factor, b, True)
-
-
-_trsm.def_vmap(_trsm_rule(_trsm, False))
-_trsm_transposed.def_vmap(_trsm_rule(_trsm_transposed, True))
+_trsm, _trsm_transposed = _trsm_solver(False), _trsm_solver(True)
 
 
 def triangular_solve(lower_factor, b, transpose: bool = False):
@@ -179,10 +178,8 @@ def _lu_solver(trans):
 
     @solve.def_vmap
     def rule(axis_size, in_batched, lu, piv, b):
-        if not (in_batched[0] or in_batched[1]):  # one factorisation, a batch of right-hand sides: columns
-            columns = jnp.moveaxis(b, 0, -1).reshape(b.shape[1], -1)
-            z = solve(lu, piv, columns).reshape(*b.shape[1:], axis_size)
-            return jnp.moveaxis(z, -1, 0), True
+        if not (in_batched[0] or in_batched[1]):
+            return _as_columns(lambda r: solve(lu, piv, r), b, axis_size)
         return _batched(solve, lax_fn, axis_size, in_batched, lu, piv, b)
 
     return solve
