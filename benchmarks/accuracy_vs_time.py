@@ -70,8 +70,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import _rheology as rh, _study  # noqa: E402
-from jaxfiber._integrate import result_message  # noqa: E402
+from jaxfiber import analysis as rh  # noqa: E402
+from jaxfiber.apps import _study  # noqa: E402
+from jaxfiber.integrate._simulate import result_message
 
 RESULTS = Path(__file__).resolve().parent / "results"
 LEVELS = ("free_drain", "ft", "fts")
@@ -131,7 +132,7 @@ def make_problem(scene: str, level: str):
     ts = jnp.asarray(SAVE_INTERVAL * np.arange(n_save + 1))
     angle = _study.INITIAL_ANGLE
     if spec["model"] == "rigid":
-        s = jf.scene_from_dict(
+        s = jf.scene.scene_from_dict(
             {
                 "fiber": {
                     "model": "rigid",
@@ -143,7 +144,7 @@ def make_problem(scene: str, level: str):
                 "time": {"duration": float(ts[-1]), "save_interval": SAVE_INTERVAL},
             }
         )
-        model, y0, _, _ = jf.build(s)
+        model, y0, _, _ = jf.scene.build(s)
     else:
         rest, y0 = _study.perturbed_initial_state(n, angle=angle)
         model, _ = _study.flexible_model(rest, level, spec["stiffness"])

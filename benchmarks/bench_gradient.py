@@ -46,9 +46,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import _fit  # noqa: E402
-from jaxfiber._integrate import ADJOINTS  # noqa: E402
-from jaxfiber._scene import build, scene_from_dict  # noqa: E402
+from jaxfiber.apps import _fit  # noqa: E402
+from jaxfiber.integrate._simulate import ADJOINTS
+from jaxfiber.scene._build import build
+from jaxfiber.scene._scene import scene_from_dict
 
 GRAD_CHECK_RTOL = 1e-4
 

@@ -46,16 +46,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import _rheology as rh  # noqa: E402
-from jaxfiber._integrate import result_message  # noqa: E402
+from jaxfiber import analysis as rh  # noqa: E402
+from jaxfiber.integrate._simulate import result_message
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_scene.jsonl"
 LEVELS = ("free_drain", "ft", "fts")
 
 
 def run_level(level, repeats, env, log):
-    scene = jf.default_scene().replace(**{"hydrodynamics.level": level})
-    model, y0, save_times, options = jf.build(scene)
+    scene = jf.scene.default_scene().replace(**{"hydrodynamics.level": level})
+    model, y0, save_times, options = jf.scene.build(scene)
     params, static = eqx.partition(model, eqx.is_array)
     ts = jnp.asarray(save_times)
     n = int(y0.positions.shape[0])

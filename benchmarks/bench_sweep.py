@@ -42,8 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import _sweep  # noqa: E402
-from jaxfiber._scene import scene_from_dict  # noqa: E402
+from jaxfiber.apps import _sweep  # noqa: E402
+from jaxfiber.scene._scene import scene_from_dict
 
 CHECK_RTOL, CHECK_ATOL = 1e-10, 1e-12
 

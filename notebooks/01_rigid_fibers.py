@@ -35,9 +35,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, display
 
-from jaxfiber import _rheology as rh
-from jaxfiber._fiber import straight_positions
-from jaxfiber._study import study_rigid
+from jaxfiber import analysis as rh
+from jaxfiber.geometry._shapes import straight_positions
+from jaxfiber.apps._study import study_rigid
 
 FULL = (
     False  # True: N = 2, 3, 5, 8, 10, 15, 20, 30 (a few minutes on a laptop CPU); False: N = 2, 5

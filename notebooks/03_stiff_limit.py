@@ -33,7 +33,7 @@ import os
 
 from IPython.display import Image, display
 
-from jaxfiber._study import study_stiff_limit
+from jaxfiber.apps._study import study_stiff_limit
 
 FULL = False  # True: N = 5, E* = 1e3 … 3e4 (several minutes); False: N = 3, E* = 300, 1000, free drain and FTS
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")

@@ -19,7 +19,7 @@
 # $k_b$ pulls it back towards straight: how far it has relaxed at a later time, relative to how far the flow has
 # turned it, is set by the elastoviscous ratio $k_b / (\eta\dot\gamma a^3)$. We "observe" its shape once, at
 # $t = 6/\dot\gamma$, with some measurement noise, and recover $k_b$ by gradient descent **through the whole
-# simulation**: `jf.fit` differentiates the loss with respect to $\log k_b$ through the diffrax solve.
+# simulation**: `jf.apps.fit` differentiates the loss with respect to $\log k_b$ through the diffrax solve.
 #
 # Runs on a CPU in about a minute and a half, most of it compiling the gradient of the solve once.
 
@@ -51,7 +51,7 @@ NOISE = 0.02  # standard deviation of the measured bead coordinates, in bead rad
 
 
 def scene(bend_stiffness):
-    return jf.scene_from_dict(
+    return jf.scene.scene_from_dict(
         {
             "name": "arc_in_shear",
             "fiber": {
@@ -70,7 +70,7 @@ def scene(bend_stiffness):
 
 
 true_scene = scene(TRUE_KB)
-model, y0, save_times, options = jf.build(true_scene)
+model, y0, save_times, options = jf.scene.build(true_scene)
 solution = jf.simulate(model, y0, save_times, **options)
 rng = np.random.default_rng(0)
 observed = np.asarray(solution.ys.positions[-1]) + NOISE * rng.standard_normal((6, 3))
@@ -86,7 +86,7 @@ print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_ste
 
 # %%
 start = scene(3 * TRUE_KB)
-result = jf.fit(
+result = jf.apps.fit(
     start, observed, ("bend_stiffness",), loss="final_shape", optimizer="lbfgs", max_iterations=30
 )
 print(result.summary())
@@ -109,12 +109,12 @@ print(f"fitted k_b = {result.values['bend_stiffness']:.3f}   (true {TRUE_KB}, st
 # %% [markdown]
 # ## The loss landscape, by a sweep
 #
-# To see what the optimizer walked down, run 24 stiffnesses at once with `jf.sweep`: one vmapped program, compiled
+# To see what the optimizer walked down, run 24 stiffnesses at once with `jf.apps.sweep`: one vmapped program, compiled
 # once, every member with its own solver status.
 
 # %%
 k_values = np.geomspace(5.0, 80.0, 24)
-landscape = jf.sweep(start, {"fiber.bend_stiffness": list(k_values)}, progress=False)
+landscape = jf.apps.sweep(start, {"fiber.bend_stiffness": list(k_values)}, progress=False)
 final = landscape.positions[:, -1]  # (24, 6, 3)
 shape = final - final.mean(axis=1, keepdims=True)
 target = observed - observed.mean(axis=0)
@@ -139,7 +139,7 @@ ax2.legend(fontsize=8)
 
 
 def final_shape(s):
-    m, y, ts, kw = jf.build(s)  # same structure as the true scene: the compiled solve is reused
+    m, y, ts, kw = jf.scene.build(s)  # same structure as the true scene: the compiled solve is reused
     return np.asarray(jf.simulate(m, y, ts, **kw).ys.positions[-1])
 
 

@@ -10,8 +10,8 @@ import pytest
 from scene_cases import TINY, tiny, toml_of
 
 import jaxfiber as jf
-from jaxfiber._cli import main
-from jaxfiber._rheology import rigid_in_plane_orbit
+from jaxfiber.cli._main import main
+from jaxfiber.analysis import rigid_in_plane_orbit
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -30,7 +30,7 @@ def test_run_writes_output_and_prints_summary(tiny_toml, tmp_path, capsys):
     assert "scene 'tiny'" in captured.out and "status successful" in captured.out
     assert "N = 3 beads" in captured.out and "solver steps" in captured.out
     assert "100.0%" in captured.err  # the progress bar
-    assert jf.read_output(out)["attrs"]["status"] == "successful"
+    assert jf.io.read_output(out)["attrs"]["status"] == "successful"
     # plotting it makes a PNG
     png = tmp_path / "fig.png"
     assert main(["plot", str(out), "-o", str(png)]) == 0
@@ -78,7 +78,7 @@ def test_failed_run_exits_1_with_the_reason(tmp_path, capsys):
 def test_scene_subcommand_shows_default_keys_and_list(capsys):
     assert main(["scene", "--show-default"]) == 0
     text = capsys.readouterr().out
-    assert jf.scene_from_dict(tomllib.loads(text)) == jf.default_scene()
+    assert jf.scene.scene_from_dict(tomllib.loads(text)) == jf.scene.default_scene()
     assert main(["scene", "--keys"]) == 0
     keys = capsys.readouterr().out
     assert "fiber.bead_radius" in keys and "force/length²" in keys and "1/time" in keys
@@ -91,7 +91,7 @@ def test_default_scene_runs_from_the_command_line(tmp_path):
     out = tmp_path / "default.h5"
     start = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "jaxfiber._cli", "run", "-o", str(out)],
+        [sys.executable, "-m", "jaxfiber.cli", "run", "-o", str(out)],
         capture_output=True,
         text=True,
         timeout=300,
@@ -100,7 +100,7 @@ def test_default_scene_runs_from_the_command_line(tmp_path):
     wall = time.perf_counter() - start
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "scene 'default'" in proc.stdout and "status successful" in proc.stdout
-    data = jf.read_output(out)
+    data = jf.io.read_output(out)
     assert data["time"].shape == (121,) and data["positions"].shape == (121, 10, 3)
     assert data["attrs"]["status"] == "successful"
     print(f"default scene: {wall:.1f} s wall in a fresh process")

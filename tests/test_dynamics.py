@@ -7,16 +7,12 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber._build import flexible_fiber, rigid_fiber
-from jaxfiber._fiber import (
-    FiberState,
-    frames_along_bonds,
-    generalized_forces,
-    helix_positions,
-    straight_positions,
-)
-from jaxfiber._integrate import result_message, simulate
-from jaxfiber._rotation import from_rotation_vector, multiply, rotate
+from jaxfiber.dynamics._build import flexible_fiber, rigid_fiber
+from jaxfiber.geometry._states import FiberState
+from jaxfiber.geometry._shapes import frames_along_bonds, helix_positions, straight_positions
+from jaxfiber.forces._generalized import generalized_forces
+from jaxfiber.integrate._simulate import result_message, simulate
+from jaxfiber.geometry._quaternion import from_rotation_vector, multiply, rotate
 
 A = 1.0
 ETA = 1.0
@@ -259,7 +255,7 @@ def test_failure_is_reported_and_partial_trajectory_kept():
     sol = simulate(model, state, jnp.linspace(0, 50.0, 11), max_steps=40)
     ok, msg = result_message(sol)
     assert not ok and "max_steps" in msg
-    from jaxfiber._integrate import last_finite_index
+    from jaxfiber.integrate._simulate import last_finite_index
     k = last_finite_index(sol)
     assert 0 <= k < 10
     assert np.all(np.isfinite(np.asarray(sol.ys.positions[: k + 1])))

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber import _fit
-from jaxfiber._cli import main
-from jaxfiber._fiber import straight_positions
-from jaxfiber._io import TrajectoryFile, read_fit
-from jaxfiber._scene import build, scene_from_dict, scene_from_toml
+from jaxfiber.apps import _fit
+from jaxfiber.cli._main import main
+from jaxfiber.geometry._shapes import straight_positions
+from jaxfiber.io._files import TrajectoryFile, read_fit
+from jaxfiber.scene._build import build
+from jaxfiber.scene._scene import scene_from_dict, scene_from_toml
 
 FD_RTOL = 1e-5  # gradient vs central differences (float64, tight solver tolerances)
 FD_STEP = 1e-4  # in log-stiffness

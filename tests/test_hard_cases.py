@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber._build import flexible_fiber, rigid_fiber
-from jaxfiber._fiber import FiberState, RigidState, frames_along_bonds, straight_positions
-from jaxfiber._integrate import last_finite_index, result_message, simulate
-from jaxfiber._rotation import from_rotation_vector, multiply, rotate
+from jaxfiber.dynamics._build import flexible_fiber, rigid_fiber
+from jaxfiber.geometry._states import FiberState, RigidState
+from jaxfiber.geometry._shapes import frames_along_bonds, straight_positions
+from jaxfiber.integrate._simulate import last_finite_index, result_message, simulate
+from jaxfiber.geometry._quaternion import from_rotation_vector, multiply, rotate
 
 A = 1.0
 LEVELS = ("free_drain", "ft", "fts")

@@ -62,9 +62,9 @@ def test_dense_matrices_match_reference(level):
     if level == "free_drain":
         got, want = jf.FreeDrain().matrix(X, A, ETA), ref.mobility_free_drain(X, A, ETA)
     elif level == "ft":
-        got, want = jax.jit(jf.ft_matrix)(X, A, ETA), ref.mobility_ft(X, A, ETA)
+        got, want = jax.jit(jf.hydro.ft_matrix)(X, A, ETA), ref.mobility_ft(X, A, ETA)
     else:
-        got, want = jax.jit(jf.fts_matrix)(X, A, ETA), ref.grand_mobility(X, A, ETA)
+        got, want = jax.jit(jf.hydro.fts_matrix)(X, A, ETA), ref.grand_mobility(X, A, ETA)
     _assert_close(got, want, RTOL_MATRIX, level)
 
 

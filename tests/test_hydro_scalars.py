@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber._hydro import from_five, to_five
-from jaxfiber._hydro._pair import fts_apply, fts_block
-from jaxfiber._hydro._scalars import far_scalars, overlap_scalars, pair_scalars
+from jaxfiber.hydro._basis import from_five, to_five
+from jaxfiber.hydro._pair import fts_apply, fts_block
+from jaxfiber.hydro._scalars import far_scalars, overlap_scalars, pair_scalars
 
 RTOL_EXACT = 1e-13  # rational numbers evaluated in float64
 ATOL_TABLE7 = 6e-7  # §2.4 regression numbers, printed with ≤ 7 decimals / ~5 significant digits
@@ -148,8 +148,8 @@ def _configurations():
 CONFIGS = _configurations()
 MATRIX_FNS = {
     "free_drain": lambda x, a, eta: jf.FreeDrain().matrix(x, a, eta),
-    "ft": jax.jit(jf.ft_matrix),
-    "fts": jax.jit(jf.fts_matrix),
+    "ft": jax.jit(jf.hydro.ft_matrix),
+    "fts": jax.jit(jf.hydro.fts_matrix),
 }
 
 

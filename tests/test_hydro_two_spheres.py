@@ -19,8 +19,8 @@ ATOL_TABLE5 = 6e-6  # values printed with 5 decimals
 RTOL_EXACT = 1e-12  # closed forms evaluated in float64
 PI = np.pi
 
-ft_matrix = jax.jit(jf.ft_matrix)
-fts_matrix = jax.jit(jf.fts_matrix)
+ft_matrix = jax.jit(jf.hydro.ft_matrix)
+fts_matrix = jax.jit(jf.hydro.fts_matrix)
 rigid = eqx.filter_jit(jf.rigid_body_response)
 
 # physics.md §3.1, Kim & Karrila normalisation (a: 1/(6πηa), b: 1/(4πηa²), c: 1/(8πηa³)),

@@ -9,12 +9,12 @@ import pytest
 from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
-import jaxfiber._integrate as integrate
-import jaxfiber._run as run_module
-from jaxfiber._integrate import simulate
-from jaxfiber._io import TrajectoryFile
-from jaxfiber._run import _diagnostics
-from jaxfiber._scene import scene_from_toml
+import jaxfiber.integrate._simulate as integrate
+import jaxfiber.apps._run as run_module
+from jaxfiber.integrate._simulate import simulate
+from jaxfiber.io._files import TrajectoryFile
+from jaxfiber.apps._run import _diagnostics
+from jaxfiber.scene._scene import scene_from_toml
 
 EXACT = 1e-12
 SEGMENTS = 3  # TINY: 8 save intervals in segments of 3, 3 and 2 (the last one padded)
@@ -39,8 +39,8 @@ def tiny_run(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(integrate, "_vector_field", counting_vf)
         mp.setattr(run_module, "simulate", recording_sim)
-        result = jf.run_scene(jf.scene_from_dict(TINY), path, progress=False)
-    return result, jf.read_output(path), after_segment
+        result = jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, progress=False)
+    return result, jf.io.read_output(path), after_segment
 
 
 def test_run_writes_every_dataset_with_units_and_metadata(tiny_run):
@@ -97,7 +97,7 @@ def test_segments_compile_once(tiny_run):
 
 def test_output_equals_the_in_memory_solution(tiny_run):
     result, out, _ = tiny_run
-    model, y, save_times, kwargs = jf.build(result.scene)
+    model, y, save_times, kwargs = jf.scene.build(result.scene)
     assert np.array_equal(out["time"], save_times)
     rows_x, rows_q = [np.asarray(y.positions)[None]], [np.asarray(y.orientations)[None]]
     for j in range(SEGMENTS):  # the same segments in memory (compiled already by the run)
@@ -144,10 +144,10 @@ def test_refuses_to_overwrite_without_force(tiny_run, tmp_path):
     with pytest.raises(
         FileExistsError, match=r"exists.h5' already exists; pass force=True \(CLI: --force\)"
     ):
-        jf.run_scene(jf.scene_from_dict(TINY), path, progress=False)
+        jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, progress=False)
     assert path.read_bytes() == b"precious"
-    result = jf.run_scene(jf.scene_from_dict(TINY), path, force=True, progress=False)
-    assert result.ok and jf.read_output(path)["time"].shape == (9,)
+    result = jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, force=True, progress=False)
+    assert result.ok and jf.io.read_output(path)["time"].shape == (9,)
 
 
 def _assert_same_trajectory(a, b):
@@ -160,24 +160,24 @@ def _assert_same_trajectory(a, b):
 def test_resume_after_max_segments_equals_uninterrupted_run(tiny_run, tmp_path):
     full = tiny_run[1]
     path = tmp_path / "resumed.h5"
-    scene = jf.scene_from_dict(TINY)
-    part = jf.run_scene(scene, path, progress=False, max_segments=1)
+    scene = jf.scene.scene_from_dict(TINY)
+    part = jf.apps.run_scene(scene, path, progress=False, max_segments=1)
     assert not part.ok and part.status.startswith("incomplete") and part.n_saved == 4
-    assert jf.read_output(path)["attrs"]["status"].startswith("incomplete")
-    done = jf.run_scene(scene, path, resume=True, progress=False)
+    assert jf.io.read_output(path)["attrs"]["status"].startswith("incomplete")
+    done = jf.apps.run_scene(scene, path, resume=True, progress=False)
     assert done.ok and done.segments == SEGMENTS - 1
-    resumed = jf.read_output(path)
+    resumed = jf.io.read_output(path)
     _assert_same_trajectory(resumed, full)
     assert resumed["attrs"]["steps"] == full["attrs"]["steps"]
     # resuming a finished run does nothing
-    again = jf.run_scene(scene, path, resume=True, progress=False)
-    assert again.ok and again.segments == 0 and jf.read_output(path)["time"].shape == (9,)
+    again = jf.apps.run_scene(scene, path, resume=True, progress=False)
+    assert again.ok and again.segments == 0 and jf.io.read_output(path)["time"].shape == (9,)
 
 
 def test_resume_after_a_crash_mid_run_equals_uninterrupted_run(tiny_run, tmp_path, monkeypatch):
     full = tiny_run[1]
     path = tmp_path / "crashed.h5"
-    scene = jf.scene_from_dict(TINY)
+    scene = jf.scene.scene_from_dict(TINY)
     calls = [0]
     inner = run_module.simulate
 
@@ -189,49 +189,49 @@ def test_resume_after_a_crash_mid_run_equals_uninterrupted_run(tiny_run, tmp_pat
 
     monkeypatch.setattr(run_module, "simulate", interrupt_in_segment_3)
     with pytest.raises(KeyboardInterrupt):
-        jf.run_scene(scene, path, progress=False)
+        jf.apps.run_scene(scene, path, progress=False)
     monkeypatch.setattr(run_module, "simulate", inner)
-    partial = jf.read_output(path)
+    partial = jf.io.read_output(path)
     assert partial["attrs"]["status"].startswith("interrupted") and partial["time"].shape == (7,)
     # a crash can also leave a file cut at any row: resume goes back to the last segment boundary
     with TrajectoryFile.open(path, chunk=3) as f:
         f.truncate(6)
-    jf.run_scene(scene, path, resume=True, progress=False)
-    _assert_same_trajectory(jf.read_output(path), full)
+    jf.apps.run_scene(scene, path, resume=True, progress=False)
+    _assert_same_trajectory(jf.io.read_output(path), full)
 
 
 def test_resume_refuses_a_different_scene(tiny_run, tmp_path):
     path = tmp_path / "other.h5"
-    jf.run_scene(jf.scene_from_dict(TINY), path, progress=False, max_segments=1)
-    changed = jf.scene_from_dict(tiny(flow={"rate": 2.0}))
+    jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, progress=False, max_segments=1)
+    changed = jf.scene.scene_from_dict(tiny(flow={"rate": 2.0}))
     with pytest.raises(
         ValueError, match=r"Cannot resume .*flow.rate: file 1.0, given 2.0.*--force"
     ):
-        jf.run_scene(changed, path, resume=True, progress=False)
-    renamed = jf.scene_from_dict(TINY).with_value(
+        jf.apps.run_scene(changed, path, resume=True, progress=False)
+    renamed = jf.scene.scene_from_dict(TINY).with_value(
         "name", "renamed"
     )  # name and output path are not physics
-    assert jf.run_scene(renamed, path, resume=True, progress=False).ok
+    assert jf.apps.run_scene(renamed, path, resume=True, progress=False).ok
 
 
 def test_failed_run_keeps_partial_trajectory_and_says_why(tmp_path):
     path = tmp_path / "fails.h5"
-    scene = jf.scene_from_dict(tiny(integrator={"max_steps": 4}))
-    result = jf.run_scene(scene, path, progress=False)
+    scene = jf.scene.scene_from_dict(tiny(integrator={"max_steps": 4}))
+    result = jf.apps.run_scene(scene, path, progress=False)
     assert not result.ok and result.status.startswith("failed: the solver reached max_steps")
-    out = jf.read_output(path)
+    out = jf.io.read_output(path)
     assert out["attrs"]["status"] == result.status
     assert 1 <= out["time"].shape[0] < 9 and np.all(np.isfinite(out["positions"]))
     assert out["forces"]["stretch"].shape[0] == out["time"].shape[0]
     with pytest.raises(ValueError, match="Cannot resume .*failed"):
-        jf.run_scene(scene, path, resume=True, progress=False)
+        jf.apps.run_scene(scene, path, resume=True, progress=False)
 
 
 def test_rigid_run_writes_center_orientation_and_bead_data(tmp_path):
     path = tmp_path / "rigid.h5"
-    result = jf.run_scene(jf.scene_from_dict(TINY_RIGID), path, progress=False)
+    result = jf.apps.run_scene(jf.scene.scene_from_dict(TINY_RIGID), path, progress=False)
     assert result.ok
-    out = jf.read_output(path)
+    out = jf.io.read_output(path)
     n = 5
     assert out["center"].shape == (n, 3) and out["orientation"].shape == (n, 4)
     assert out["positions"].shape == (n, 3, 3) and out["orientations"].shape == (n, 3, 4)

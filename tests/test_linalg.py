@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber._hydro import _linalg as la
-from jaxfiber._hydro._levels import spd_solve as checked_spd_solve
+from jaxfiber.hydro import _linalg as la
+from jaxfiber.hydro._levels import spd_solve as checked_spd_solve
 
 
 def _spd(rng, n, batch=()):
@@ -242,7 +242,7 @@ def test_loop_batched_lu_matches_lineax_lu_and_scipy():
 _CONCURRENT = """
 import sys, jax, jax.numpy as jnp
 jax.config.update("jax_enable_x64", True)
-from jaxfiber._hydro import _linalg as la
+from jaxfiber.hydro import _linalg as la
 which = sys.argv[1]
 batch, k, n = 64, 4, 66
 def spd(key):

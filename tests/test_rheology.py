@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber import _rheology as rh, _study as st
-from jaxfiber._build import rigid_fiber
-from jaxfiber._cli import main
-from jaxfiber._fiber import RigidState, straight_positions
-from jaxfiber._integrate import result_message, simulate
+from jaxfiber import analysis as rh
+from jaxfiber.apps import _study as st
+from jaxfiber.dynamics._build import rigid_fiber
+from jaxfiber.cli._main import main
+from jaxfiber.geometry._states import RigidState
+from jaxfiber.geometry._shapes import straight_positions
+from jaxfiber.integrate._simulate import result_message, simulate
 
 A = 1.0
 ETA = 1.0
@@ -221,7 +223,7 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
     n = 5
     re = np.sqrt((n**2 + 1) / 2)
     period = 2 * np.pi * (re + 1 / re)
-    scene = jf.scene_from_dict(
+    scene = jf.scene.scene_from_dict(
         {
             "fiber": {"model": "rigid", "n_beads": n},
             "hydrodynamics": {"level": "free_drain"},
@@ -229,9 +231,9 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
             "time": {"duration": 1.3 * period, "save_interval": period / 200, "segment_saves": 40},
         }
     )
-    result = jf.run_scene(scene, tmp_path / "r.h5", progress=False)
+    result = jf.apps.run_scene(scene, tmp_path / "r.h5", progress=False)
     assert result.ok
-    d = jf.read_output(tmp_path / "r.h5")
+    d = jf.io.read_output(tmp_path / "r.h5")
     np.testing.assert_allclose(d["particle_stresslet"], d["stresslet"], rtol=1e-12, atol=1e-12)
     vp = n * 4 / 3 * np.pi * A**3
     np.testing.assert_allclose(d["intrinsic_viscosity"], d["stresslet"][:, 0, 1] / (ETA * 1.0 * vp), rtol=1e-12)
@@ -248,9 +250,9 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
 
     # interrupted after 2 segments, resumed: the same series (the angle continues across segments)
     part = tmp_path / "part.h5"
-    assert not jf.run_scene(scene, part, progress=False, max_segments=2).ok
-    assert jf.run_scene(scene, part, resume=True, progress=False).ok
-    e = jf.read_output(part)
+    assert not jf.apps.run_scene(scene, part, progress=False, max_segments=2).ok
+    assert jf.apps.run_scene(scene, part, resume=True, progress=False).ok
+    e = jf.io.read_output(part)
     for k in ("angle", "intrinsic_viscosity", "n1", "n2", "particle_stresslet"):
         np.testing.assert_array_equal(e[k], d[k])
     assert e["attrs"]["rotation_period"] == a["rotation_period"]
@@ -258,7 +260,7 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
 
 def test_run_without_shear_has_no_intrinsic_quantities(tmp_path):
     """Planar extension: the particle stresslet is written, [η], N1, N2 (defined for simple shear) are not."""
-    scene = jf.scene_from_dict(
+    scene = jf.scene.scene_from_dict(
         {
             "fiber": {"model": "rigid", "n_beads": 3},
             "flow": {"type": "planar_extension", "rate": 0.1},
@@ -266,7 +268,7 @@ def test_run_without_shear_has_no_intrinsic_quantities(tmp_path):
             "time": {"duration": 2.0, "save_interval": 0.5},
         }
     )
-    result = jf.run_scene(scene, tmp_path / "e.h5", progress=False)
-    d = jf.read_output(tmp_path / "e.h5")
+    result = jf.apps.run_scene(scene, tmp_path / "e.h5", progress=False)
+    d = jf.io.read_output(tmp_path / "e.h5")
     assert "particle_stresslet" in d and "intrinsic_viscosity" not in d and "n1" not in d
     assert result.rheology is None and "L_xy = 0" in result.summary()

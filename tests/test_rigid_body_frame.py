@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber._build import rigid_fiber
-from jaxfiber._fiber import RigidState, helix_positions
-from jaxfiber._rotation import from_rotation_vector
+from jaxfiber.dynamics._build import rigid_fiber
+from jaxfiber.geometry._states import RigidState
+from jaxfiber.geometry._shapes import helix_positions
+from jaxfiber.geometry._quaternion import from_rotation_vector
 
 A = 0.8
 ETA = 1.7
@@ -98,8 +99,8 @@ def test_direct_path_flag_and_scene_default():
     assert direct.body_response is None
     model = direct.with_body_response()
     assert model.body_response.bead_forces.shape == (11, 7, 3)
-    scene_model, _, _, _ = jf.build(
-        jf.scene_from_dict({"fiber": {"model": "rigid", "n_beads": 4}, "time": {"duration": 1.0, "save_interval": 0.5}})
+    scene_model, _, _, _ = jf.scene.build(
+        jf.scene.scene_from_dict({"fiber": {"model": "rigid", "n_beads": 4}, "time": {"duration": 1.0, "save_interval": 0.5}})
     )
     assert isinstance(scene_model, jf.RigidFiber) and scene_model.body_response is not None
 

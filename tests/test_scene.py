@@ -10,10 +10,10 @@ import pytest
 from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
-from jaxfiber._fiber import FiberState
-from jaxfiber._scene import BUNDLED_SCENES, scene_from_toml
-from jaxfiber._scene_build import _qmatrix
-from jaxfiber._scene_keys import SCENE_KEYS, keys_table
+from jaxfiber.geometry._states import FiberState
+from jaxfiber.scene._scene import BUNDLED_SCENES, scene_from_toml
+from jaxfiber.scene._build import _qmatrix
+from jaxfiber.scene._keys import SCENE_KEYS, keys_table
 
 EXACT = 1e-12
 
@@ -54,17 +54,17 @@ def _energy_and_residual(model, state):
 )
 def test_unknown_key_names_section_allowed_keys_and_suggestion(d, pattern):
     with pytest.raises(ValueError, match=pattern):
-        jf.scene_from_dict(d)
+        jf.scene.scene_from_dict(d)
 
 
 def test_dotted_keys_are_accepted_and_checked():
     with pytest.raises(ValueError, match="`flow.rate` is given twice"):
-        jf.scene_from_dict({**TINY, "flow.rate": 2.0})
+        jf.scene.scene_from_dict({**TINY, "flow.rate": 2.0})
     d = dict(TINY)
     del d["flow"]
-    assert jf.scene_from_dict({**d, "flow.rate": 3.0})["flow.rate"] == 3.0
+    assert jf.scene.scene_from_dict({**d, "flow.rate": 3.0})["flow.rate"] == 3.0
     with pytest.raises(ValueError, match="Did you mean 'rate'"):
-        jf.scene_from_dict({**d, "flow.rat": 3.0})
+        jf.scene.scene_from_dict({**d, "flow.rat": 3.0})
 
 
 # --- bad values and wrong types
@@ -133,7 +133,7 @@ def test_dotted_keys_are_accepted_and_checked():
 )
 def test_bad_value_names_key_value_and_what_is_allowed(d, pattern):
     with pytest.raises(ValueError, match=pattern):
-        jf.scene_from_dict(d)
+        jf.scene.scene_from_dict(d)
 
 
 # --- inconsistent options
@@ -238,14 +238,14 @@ def test_inconsistent_options_are_rejected(d, pattern):
         ValueError,
         match=f"Inconsistent scene: .*{pattern}" if "required" not in pattern else pattern,
     ):
-        jf.scene_from_dict(d)
+        jf.scene.scene_from_dict(d)
 
 
 def test_missing_stiffness_for_flexible_fiber_is_explained():
     with pytest.raises(
         ValueError, match="effects.stretch is on, so the scene needs fiber.youngs_modulus"
     ):
-        jf.scene_from_dict(_without(TINY, "fiber", "youngs_modulus"))
+        jf.scene.scene_from_dict(_without(TINY, "fiber", "youngs_modulus"))
 
 
 # --- files
@@ -254,21 +254,21 @@ def test_missing_stiffness_for_flexible_fiber_is_explained():
 
 def test_load_scene_errors_name_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="No scene file .*nope.toml.*bundled scenes"):
-        jf.load_scene(tmp_path / "nope.toml")
+        jf.scene.load_scene(tmp_path / "nope.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("[fiber\nn_beads = 3\n")
     with pytest.raises(ValueError, match="bad.toml: not valid TOML"):
-        jf.load_scene(bad)
+        jf.scene.load_scene(bad)
     wrong = tmp_path / "wrong.toml"
     wrong.write_text("[fiber]\nn_beads = -2\n")
     with pytest.raises(ValueError, match=r"wrong.toml: Scene key `fiber.n_beads` = -2"):
-        jf.load_scene(wrong)
+        jf.scene.load_scene(wrong)
 
 
 @pytest.mark.parametrize("name", BUNDLED_SCENES)
 def test_bundled_scenes_parse_build_and_round_trip(name):
-    scene = jf.load_scene(name)
-    model, y0, save_times, kwargs = jf.build(scene)
+    scene = jf.scene.load_scene(name)
+    model, y0, save_times, kwargs = jf.scene.build(scene)
     assert scene.name == name
     assert isinstance(model, jf.RigidFiber if scene["fiber.model"] == "rigid" else jf.FlexibleFiber)
     assert save_times[0] == 0 and save_times[-1] == pytest.approx(scene["time.duration"], rel=EXACT)
@@ -279,8 +279,8 @@ def test_bundled_scenes_parse_build_and_round_trip(name):
 
 
 def test_default_scene_builds_the_documented_fiber():
-    scene = jf.default_scene()
-    model, y0, save_times, kwargs = jf.build(scene)
+    scene = jf.scene.default_scene()
+    model, y0, save_times, kwargs = jf.scene.build(scene)
     assert isinstance(model, jf.FlexibleFiber) and isinstance(y0, FiberState)
     assert y0.positions.shape == (10, 3) and y0.orientations.shape == (10, 4)
     assert [e.name for e in model.energies] == ["stretch", "bend", "twist"]
@@ -301,7 +301,7 @@ def test_default_scene_builds_the_documented_fiber():
 
 
 def test_scene_is_immutable_and_replace_revalidates():
-    scene = jf.scene_from_dict(TINY)
+    scene = jf.scene.scene_from_dict(TINY)
     with pytest.raises(dataclasses.FrozenInstanceError):
         scene.source = "x"
     with pytest.raises(TypeError):
@@ -320,16 +320,16 @@ def test_scene_is_immutable_and_replace_revalidates():
     # removing a key returns it to its default; changing the flow type drops keys it does not take
     assert scene.with_value("flow.rate", None)["flow.rate"] == 1.0
     quiet = scene.replace(**{"flow.type": "quiescent", "flow.rate": None})
-    assert quiet["flow.rate"] is None and jf.build(quiet)[0].flow is None
+    assert quiet["flow.rate"] is None and jf.scene.build(quiet)[0].flow is None
 
 
 def test_to_dict_and_to_toml_are_fully_resolved():
-    scene = jf.scene_from_dict(TINY)
+    scene = jf.scene.scene_from_dict(TINY)
     d = scene.to_dict()
     assert d["fiber"]["shear_modulus"] == pytest.approx(100.0 / 2.6, rel=EXACT)
     assert d["effects"]["non_slip"] is True and "body_force" not in d["effects"]
     assert tomllib.loads(scene.to_toml()) == d
-    assert jf.scene_from_dict(d) == scene
+    assert jf.scene.scene_from_dict(d) == scene
 
 
 def test_keys_table_documents_every_key_with_its_unit():
@@ -343,17 +343,17 @@ def test_keys_table_documents_every_key_with_its_unit():
 
 
 def test_effects_that_are_off_are_absent_from_the_model():
-    scene = jf.scene_from_dict(
+    scene = jf.scene.scene_from_dict(
         tiny(
             effects={"torsion": False, "non_slip": False, "body_force": [0.0, 0.0, -1.0]},
             flow={"type": "quiescent", "rate": None},
         )
     )
-    model = jf.build(scene)[0]
+    model = jf.scene.build(scene)[0]
     assert [e.name for e in model.energies] == ["stretch", "bend", "body_force"]
     assert model.non_slip is None and model.flow is None
-    ev = jf.build(
-        jf.scene_from_dict(
+    ev = jf.scene.build(
+        jf.scene.scene_from_dict(
             tiny(effects={"excluded_volume": True, "excluded_volume_stiffness": 7.0})
         )
     )[0]
@@ -378,8 +378,8 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
             },
         }
     )
-    m0, y0, *_ = jf.build(jf.scene_from_dict(base))
-    m1, y1, *_ = jf.build(jf.scene_from_dict(placed))
+    m0, y0, *_ = jf.scene.build(jf.scene.scene_from_dict(base))
+    m1, y1, *_ = jf.scene.build(jf.scene.scene_from_dict(placed))
     x1 = np.asarray(y1.positions)
     assert np.allclose(x1.mean(axis=0), [1.0, -2.0, 3.0], atol=EXACT)
     # a rigid motion of the rest shape: zero elastic energy and zero non-slip residual
@@ -402,8 +402,8 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
 
 def test_bend_curvature_starts_from_a_planar_arc_that_satisfies_non_slip():
     kappa = 0.1
-    model, y0, *_ = jf.build(
-        jf.scene_from_dict(tiny(fiber={"n_beads": 6, "initial": {"bend_curvature": kappa}}))
+    model, y0, *_ = jf.scene.build(
+        jf.scene.scene_from_dict(tiny(fiber={"n_beads": 6, "initial": {"bend_curvature": kappa}}))
     )
     x = np.asarray(y0.positions)
     # circle through three beads has radius 1/κ
@@ -418,7 +418,7 @@ def test_bend_curvature_starts_from_a_planar_arc_that_satisfies_non_slip():
 
 
 def test_rigid_scene_builds_center_and_orientation():
-    scene = jf.scene_from_dict(
+    scene = jf.scene.scene_from_dict(
         {
             **TINY_RIGID,
             "fiber": {
@@ -427,7 +427,7 @@ def test_rigid_scene_builds_center_and_orientation():
             },
         }
     )
-    model, y0, *_ = jf.build(scene)
+    model, y0, *_ = jf.scene.build(scene)
     assert isinstance(y0, jf.RigidState) and model.body_force is not None
     x = np.asarray(model.bead_positions(y0))
     assert np.allclose(x.mean(axis=0), [0, 5, 0], atol=EXACT)

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber import _sweep
-from jaxfiber._cli import main
-from jaxfiber._io import read_sweep
-from jaxfiber._scene import build, scene_from_dict
+from jaxfiber.apps import _sweep
+from jaxfiber.cli._main import main
+from jaxfiber.io._files import read_sweep
+from jaxfiber.scene._build import build
+from jaxfiber.scene._scene import scene_from_dict
 
 BATCH_RTOL = 1e-10  # vmapped/chunked/sharded vs single runs: the same arithmetic up to reassociation
 BATCH_ATOL = 1e-12  # length
@@ -211,7 +212,7 @@ _SHARDED = textwrap.dedent(
     import sys, jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
-    from jaxfiber import _sweep
+    from jaxfiber.apps import _sweep
     from tests.test_sweep import CHUNK, VARY, base_scene
     assert len(jax.devices()) == 2, jax.devices()
     two = _sweep.sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)

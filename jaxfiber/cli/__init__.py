@@ -1,0 +1,3 @@
+"""The `jaxfiber` command line: every subcommand's parser and handler."""
+
+from ._main import main as main

@@ -1,0 +1,134 @@
+r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
+
+**Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
+body to lab frame. Energy terms (`Stretching`, `Bending`, `Torsion`, `ExcludedVolume`, `BodyForce`) give bead forces
+$F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
+lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
+
+**Non-slip between neighbours** (`NonSlip`): an exact holonomic constraint. Each bond $b$ has a mid-frame
+$q^{mid}_b = q_b \otimes (q_b^{-1} q_{b+1})^{1/2}$, half way between its two beads; the bond direction seen from the
+mid-frame is fixed at its rest value $d_b$: $g_b = (t_{1}\cdot\hat r_b, t_{2}\cdot\hat r_b) = 0$ with
+$t_{1,2} = R(q^{mid}_b) e'_{1,2}$, $e'_{1,2} \perp d_b$. Its rate form is $J u = 0$: the bond turns with its
+mid-frame, i.e. with the mean angular velocity $(\omega_b + \omega_{b+1})/2$ of its beads to first order in their
+relative rotation (physics.md §1.3); axial stretching is left to $k_s$ and relative spin about the bond to $k_t$.
+It is enforced with Lagrange multipliers in the mobility solve: $f = f^{el} + J^T\lambda$,
+$\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + \kappa g)$, with a weak drift correction of rate $\kappa$
+(`relaxation_rate`, 1/time) that only acts on integration error ($g = 0$ is kept exactly in continuous time).
+
+**Rigid fiber** (`RigidFiber`): 6 degrees of freedom (centre, orientation); its motion is the rigid-body response of
+the hydrodynamics level.
+
+Which effects exist is the structure of the tree: an absent term is absent from the compiled program.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from ..energy._base import AbstractEnergy
+from ..flow import LinearFlow, quiescent
+from ..hydro._levels import AbstractHydrodynamics
+from ..hydro._levels import spd_solve
+from ..geometry._quaternion import multiply, normalize
+from ..forces import NonSlip, generalized_forces
+from ..geometry._states import FiberState
+
+
+
+
+class BeadDynamics(eqx.Module):
+    """Everything the flexible model computes at one state (bead-level diagnostics, all `(N, 3)` unless noted).
+
+    `forces`/`torques`: dict term name → non-hydrodynamic force/torque on each bead (incl. `"non_slip"`);
+    `velocities`, `angular_velocities`: absolute; `hydrodynamic_forces`/`hydrodynamic_torques`: fluid on bead
+    ($-$ the sum of all others); `stresslets` `(N, 3, 3)`: hydrodynamic bead stresslets.
+    """
+
+    velocities: Array
+    angular_velocities: Array
+    forces: dict
+    torques: dict
+    hydrodynamic_forces: Array
+    hydrodynamic_torques: Array
+    stresslets: Array
+
+
+class FlexibleFiber(eqx.Module):
+    """PSM bead chain in Stokes flow.
+
+    Attributes:
+        energies: tuple of energy terms (only those the scene switches on).
+        hydrodynamics: `FreeDrain()`, `ForceTorque()` or `ForceTorqueStresslet()`.
+        bead_radius: $a$, length. viscosity: $\\eta$, force·time/length².
+        flow: imposed `LinearFlow`, or `None` for quiescent fluid.
+        non_slip: `NonSlip` constraint, or `None` (beads then turn freely).
+    """
+
+    energies: tuple[AbstractEnergy, ...]
+    hydrodynamics: AbstractHydrodynamics
+    bead_radius: Array = eqx.field(converter=jnp.asarray)
+    viscosity: Array = eqx.field(converter=jnp.asarray)
+    flow: LinearFlow | None = None
+    non_slip: NonSlip | None = None
+
+    def __check_init__(self):
+        names = [e.name for e in self.energies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Each energy term may appear once, got {names}.")
+
+    def energy(self, state: FiberState):
+        """Total energy (force·length)."""
+        x, q = state.positions, normalize(state.orientations)
+        return sum((e(x, q) for e in self.energies), start=jnp.zeros((), x.dtype))
+
+    def _flow(self, dtype):
+        return self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
+
+    def dynamics(self, state: FiberState) -> BeadDynamics:
+        """Forces by term, constraint forces and the resulting bead motion at `state`."""
+        x, q = state.positions, normalize(state.orientations)
+        n = x.shape[0]
+        dtype = x.dtype
+        a = self.bead_radius.astype(dtype)
+        eta = self.viscosity.astype(dtype)
+        forces, torques = {}, {}
+        for term in self.energies:
+            forces[term.name], torques[term.name] = generalized_forces(term, x, q)
+        f_total = sum(forces.values(), start=jnp.zeros_like(x))
+        t_total = sum(torques.values(), start=jnp.zeros_like(x))
+        f = jnp.concatenate([f_total.reshape(-1), t_total.reshape(-1)])
+        flow = self._flow(dtype)
+        response = self.hydrodynamics.linear_response(x, flow, a, eta)
+        u = response.velocities(f)
+        if self.flow is not None:
+            u = u + jnp.concatenate([flow.velocity(x).reshape(-1), jnp.tile(flow.angular_velocity, n)])
+        if self.non_slip is not None:
+            g, jac = self.non_slip.residual_and_jacobian(x, q)
+            a_mat = jac @ response.m_eff @ jac.T
+            rate = self.non_slip.relaxation_rate.astype(dtype)
+            lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix", check=False)
+            fc = jac.T @ lam
+            u = u + response.m_eff @ fc
+            f = f + fc
+            forces["non_slip"] = fc[: 3 * n].reshape(n, 3)
+            torques["non_slip"] = fc[3 * n :].reshape(n, 3)
+        einstein = self.hydrodynamics.bead_stresslets_without_unknowns(flow, n, a, eta, dtype)
+        stresslets = response.stresslets(f, n, einstein)
+        return BeadDynamics(
+            velocities=u[: 3 * n].reshape(n, 3),
+            angular_velocities=u[3 * n :].reshape(n, 3),
+            forces=forces,
+            torques=torques,
+            hydrodynamic_forces=-f[: 3 * n].reshape(n, 3),
+            hydrodynamic_torques=-f[3 * n :].reshape(n, 3),
+            stresslets=stresslets,
+        )
+
+    def vector_field(self, t, state: FiberState) -> FiberState:
+        """$d(x, q)/dt$: bead velocities and $\\dot q = \\tfrac12(0,\\omega)\\otimes q$."""
+        d = self.dynamics(state)
+        omega = jnp.concatenate([jnp.zeros_like(d.angular_velocities[:, :1]), d.angular_velocities], -1)
+        return FiberState(d.velocities, 0.5 * multiply(omega, state.orientations))
+

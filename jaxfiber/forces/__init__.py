@@ -1,0 +1,4 @@
+"""From energies to generalized forces (bead forces and torques by `jax.grad`), and the exact non-slip constraint."""
+
+from ._generalized import generalized_forces as generalized_forces, rotated as rotated
+from ._non_slip import NonSlip as NonSlip, mid_frames as mid_frames, non_slip_tangents as non_slip_tangents

@@ -1,0 +1,19 @@
+"""Geometry: unit quaternions (JAX, with a NumPy twin for host-side set-up), chain shapes and bead frames, states."""
+
+from ._quaternion import (
+    conjugate as conjugate,
+    from_matrix as from_matrix,
+    from_rotation_vector as from_rotation_vector,
+    multiply as multiply,
+    normalize as normalize,
+    rotate as rotate,
+    to_matrix as to_matrix,
+    to_rotation_vector as to_rotation_vector,
+)
+from ._shapes import (
+    frames_along_bonds as frames_along_bonds,
+    helix_positions as helix_positions,
+    rest_rotations as rest_rotations,
+    straight_positions as straight_positions,
+)
+from ._states import FiberState as FiberState, RigidState as RigidState

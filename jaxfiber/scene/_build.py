@@ -1,0 +1,187 @@
+"""From a validated scene to a model, its initial state and save times (host side, NumPy).
+
+Body frame of a fiber: its axis is e_x and the bead mean is at the origin. The initial placement
+rotates the body frame (positions and bead frames together, q ← q_place ⊗ q) and translates it to
+`fiber.initial.center`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from ._keys import ELASTIC_KEYS
+
+
+def _qmul(p, q):
+    """Hamilton product of `(..., 4)` quaternions in NumPy (`_rotation.multiply` on the host).
+
+    Host-side set-up stays in NumPy: every eager `jax.numpy` op compiles once per process, and those
+    compilations, not the arithmetic, would dominate the time to build a scene.
+    """
+    pw, pv, qw, qv = p[..., :1], p[..., 1:], q[..., :1], q[..., 1:]
+    w = pw * qw - np.sum(pv * qv, axis=-1, keepdims=True)
+    return np.concatenate([w, pw * qv + qw * pv + np.cross(pv, qv)], axis=-1)
+
+
+def _qmatrix(q):
+    """Rotation matrix of a unit quaternion `(4,)` (NumPy)."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rest_body_positions(values: Mapping) -> np.ndarray:
+    """Rest shape `(N, 3)` in the body frame: along e_x (helix: axis e_x), centred on its mean."""
+    from ..geometry._shapes import helix_positions, straight_positions
+
+    n = values["fiber.n_beads"]
+    bond = 2 * values["fiber.bead_radius"] + values["fiber.gap"]
+    if values["fiber.rest_shape"] == "helix" and n > 1:
+        x = helix_positions(n, bond, values["fiber.helix_radius"], values["fiber.helix_pitch"])
+        x = x[:, [2, 0, 1]]  # helix axis z → x (a cyclic permutation: a proper rotation)
+    else:
+        x = straight_positions(n, bond)
+    return x - x.mean(axis=0)
+
+
+def _axis_angle_quaternion(axis, angle) -> np.ndarray:
+    axis = np.asarray(axis, float)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+
+def placement_quaternion(values: Mapping) -> np.ndarray:
+    """Rotation (body → lab): e_x onto `direction` (shortest way), then `rotation_angle` about."""
+    d = np.asarray(values["fiber.initial.direction"], float)
+    ex = np.array([1.0, 0, 0])
+    axis = np.cross(ex, d)
+    if np.linalg.norm(axis) < 1e-12:
+        align = np.array([1.0, 0, 0, 0]) if d[0] > 0 else np.array([0.0, 0, 0, 1])  # π about e_z
+    else:
+        align = _axis_angle_quaternion(axis, math.atan2(np.linalg.norm(axis), d @ ex))
+    spin = _axis_angle_quaternion(d, values["fiber.initial.rotation_angle"])
+    return _qmul(spin, align)
+
+
+def arc_body_state(values: Mapping, frame) -> tuple[np.ndarray, np.ndarray]:
+    r"""Planar arc of curvature $\kappa$ in the body x–y plane: positions `(N, 3)` and orientations
+    `(N, 4)`.
+
+    Bead $i$ sits at angle $\varphi_i = (i - (N-1)/2)\theta$, $\theta = 2\arcsin(\kappa b/2)$, with
+    frame $R_z(\varphi_i)$ · `frame` (the straight rest frame), so each bond's mid-frame points
+    along the bond: the non-slip constraint holds exactly and the bends are pure (no twist).
+    """
+    n = values["fiber.n_beads"]
+    bond = 2 * values["fiber.bead_radius"] + values["fiber.gap"]
+    kappa = values["fiber.initial.bend_curvature"]
+    theta = 2 * math.asin(kappa * bond / 2)
+    phi = theta * (np.arange(n) - (n - 1) / 2)
+    x = np.stack([np.sin(phi) / kappa, (1 - np.cos(phi)) / kappa, np.zeros(n)], axis=1)
+    qz = np.stack([np.cos(phi / 2), 0 * phi, 0 * phi, np.sin(phi / 2)], axis=1)
+    q = _qmul(qz, np.broadcast_to(frame, (n, 4)))
+    return x - x.mean(axis=0), q
+
+
+def make_flow(values: Mapping, dtype):
+    """The imposed `LinearFlow`, or `None` for a quiescent fluid (absent from the program)."""
+    from ..flow import LinearFlow, planar_extension, simple_shear, uniaxial_extension
+
+    kind = values["flow.type"]
+    factories = {
+        "simple_shear": simple_shear,
+        "planar_extension": planar_extension,
+        "uniaxial_extension": uniaxial_extension,
+    }
+    if kind in factories:
+        return factories[kind](values["flow.rate"], dtype=dtype)
+    if kind == "velocity_gradient":
+        return LinearFlow(np.asarray(values["flow.velocity_gradient"]), dtype=dtype)
+    return None
+
+
+def stiffnesses(values: Mapping) -> tuple:
+    """$(k_s, k_b, k_t)$ of a flexible scene, `None` for each effect that is off."""
+    from ..dynamics._build import psm_stiffness
+
+    if values["fiber.youngs_modulus"] is not None:
+        k = psm_stiffness(
+            values["fiber.youngs_modulus"],
+            values["fiber.shear_modulus"],
+            values["fiber.bead_radius"],
+        )
+    else:
+        k = tuple(values[key] for _, key in ELASTIC_KEYS)
+    return tuple(
+        float(ki) if values[effect] and ki is not None else None
+        for (effect, _), ki in zip(ELASTIC_KEYS, k, strict=True)
+    )
+
+
+def build(scene):
+    """Model, initial state, save times and integrator options of a scene.
+
+    Returns:
+        `(model, y0, save_times, integrator_kwargs)`: a `FlexibleFiber` with a `FiberState`, or a
+            `RigidFiber` with a `RigidState`; `save_times` `(n_save,)` NumPy float64 from 0 to
+            `time.duration`; keyword arguments of `simulate` (solver, rtol, atol, dt0, max_steps).
+            Effects that are off are absent from the model.
+    """
+    import jax.numpy as jnp
+
+    from ..dynamics._build import flexible_fiber, rigid_fiber
+    from ..geometry._states import FiberState, RigidState
+
+    v = scene.values
+    dtype = jnp.result_type(float)
+    common = dict(
+        bead_radius=v["fiber.bead_radius"],
+        viscosity=v["fluid.viscosity"],
+        flow=make_flow(v, dtype),
+        hydrodynamics=v["hydrodynamics.level"],
+        body_force=None if v["effects.body_force"] is None else np.asarray(v["effects.body_force"]),
+        dtype=dtype,
+    )
+    body = rest_body_positions(v)
+    q_place = placement_quaternion(v)
+    center = np.asarray(v["fiber.initial.center"])
+    if v["fiber.model"] == "rigid":
+        model, _ = rigid_fiber(body, **common)
+        y0 = RigidState(jnp.asarray(center, dtype), jnp.asarray(q_place, dtype))
+    else:
+        ks, kb, kt = stiffnesses(v)
+        model, rest = flexible_fiber(
+            body,
+            stretch_stiffness=ks,
+            bend_stiffness=kb,
+            twist_stiffness=kt,
+            non_slip=v["effects.non_slip"],
+            non_slip_relaxation_rate=v["effects.non_slip_relaxation_rate"],
+            excluded_volume_stiffness=v["effects.excluded_volume_stiffness"]
+            if v["effects.excluded_volume"]
+            else None,
+            **common,
+        )
+        x, q = np.asarray(rest.positions, float), np.asarray(rest.orientations, float)
+        if v["fiber.initial.bend_curvature"] and v["fiber.n_beads"] > 1:
+            x, q = arc_body_state(v, q[0])
+        x = x @ _qmatrix(q_place).T + center
+        q = _qmul(np.broadcast_to(q_place, q.shape), q)
+        y0 = FiberState(jnp.asarray(x, dtype), jnp.asarray(q, dtype))
+    n_save = round(v["time.duration"] / v["time.save_interval"]) + 1
+    save_times = v["time.save_interval"] * np.arange(n_save, dtype=np.float64)
+    kwargs = dict(
+        solver=v["integrator.solver"],
+        rtol=v["integrator.rtol"],
+        atol=v["integrator.atol"],
+        dt0=v["integrator.dt0"],
+        max_steps=v["integrator.max_steps"],
+    )
+    return model, y0, save_times, kwargs

@@ -1,0 +1,429 @@
+"""Scenes: a TOML file saying what to simulate → a validated, immutable `Scene` → model and state.
+
+```toml
+[fiber]
+n_beads = 10
+bead_radius = 1.0
+youngs_modulus = 1000.0
+[flow]
+type = "simple_shear"
+rate = 1.0
+[time]
+duration = 60.0
+save_interval = 0.5
+```
+
+Every key, its unit and default is in `SCENE_KEYS` (`jaxfiber scene --keys`). Unknown keys and bad
+values raise `ValueError` naming the key, the value and what is allowed. A `Scene` never changes;
+`scene.replace(**{"flow.rate": 2.0})` returns a new, re-validated one. `to_toml()` writes the fully
+resolved scene (defaults filled in), which is what output files store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import json
+import math
+import pathlib
+import tomllib
+import types
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..integrate._simulate import SOLVERS
+from .._misc import nearest
+from ._build import build as build, rest_body_positions
+from ._keys import ELASTIC_KEYS, FLOWS_WITH_RATE, SCENE_KEYS, SECTIONS, bad_value, coerce, section_members, split_key
+
+BUNDLED_SCENES = (
+    "default",
+    "rigid_shear",
+    "flexible_shear",
+    "sedimenting",
+    "helical",
+    "relaxation",
+)
+"""Scene files shipped in `jaxfiber/scene/scenes/`; `load_scene` accepts these names as well as paths."""
+
+META_KEYS = ("name", "output.path")
+"""Keys that describe a run rather than its physics; ignored when a run is resumed."""
+
+POISSON_DEFAULT_RATIO = 2.6  # G = E / (2 (1 + ν)) with ν = 0.3
+
+_MODULI = ("fiber.youngs_modulus", "fiber.shear_modulus")
+_STIFFNESSES = tuple(k for _, k in ELASTIC_KEYS)
+
+
+def _conflict(message: str) -> ValueError:
+    return ValueError(f"Inconsistent scene: {message}.")
+
+
+def _flatten(d, section: str = "", out: dict | None = None) -> dict:
+    """Nested scene dict (dotted keys allowed) → `{dotted key: raw value}`; unknown keys raise."""
+    out = {} if out is None else out
+    for k, v in d.items():
+        if not isinstance(k, str):
+            raise ValueError(f"Scene keys must be strings, got {k!r} in section [{section}].")
+        full = f"{section}.{k}" if section else k
+        # walk dotted names component by component so the first unknown part is the one reported
+        parts = full.split(".")
+        for i in range(len(section.split(".")) if section else 0, len(parts)):
+            head = ".".join(parts[: i + 1])
+            if head not in SECTIONS and head not in SCENE_KEYS:
+                sec = ".".join(parts[:i])
+                allowed = section_members(sec)
+                where = f"in section [{sec}]" if sec else "at the top level"
+                raise ValueError(
+                    f"Unknown scene key `{parts[i]}` {where}; allowed: {', '.join(allowed)}."
+                    + nearest(parts[i], allowed)
+                )
+            if head in SCENE_KEYS and i < len(parts) - 1:
+                raise ValueError(f"Scene key `{head}` is a value, not a section.")
+        if full in SCENE_KEYS:
+            if isinstance(v, Mapping):
+                raise bad_value(full, v, SCENE_KEYS[full].allowed() + ", not a table")
+            if full in out:
+                raise ValueError(f"Scene key `{full}` is given twice.")
+            out[full] = v
+        else:
+            if not isinstance(v, Mapping):
+                raise ValueError(
+                    f"`{full}` is a section: give a table ([{full}]) of keys, got {v!r}."
+                )
+            _flatten(v, full, out)
+    return out
+
+
+def _resolve(given: Mapping, source: str | None) -> dict:
+    """Validated, canonical values for every key (`None` = absent), with cross-key checks."""
+    v = {k: coerce(k, x) for k, x in given.items() if x is not None}
+    r = {k: v.get(k, spec.default) for k, spec in SCENE_KEYS.items()}
+    if r["name"] is None:
+        r["name"] = pathlib.Path(source).stem if source else "scene"
+    flexible = r["fiber.model"] == "flexible"
+    n = r["fiber.n_beads"]
+    bond = 2 * r["fiber.bead_radius"] + r["fiber.gap"]
+
+    # elasticity: moduli or stiffnesses, flexible only
+    if not flexible:
+        for k in (
+            *_MODULI,
+            *_STIFFNESSES,
+            "fiber.initial.bend_curvature",
+            "effects.excluded_volume_stiffness",
+        ):
+            if k in v:
+                raise _conflict(
+                    f"`{k}` is for fiber.model = 'flexible' only, but the model is 'rigid'"
+                )
+        if r["effects.excluded_volume"]:
+            raise _conflict("effects.excluded_volume is for fiber.model = 'flexible' only")
+    else:
+        moduli = [k for k in _MODULI if k in v]
+        stiff = [k for k in _STIFFNESSES if k in v]
+        if moduli and stiff:
+            raise _conflict(
+                f"both `{moduli[0]}` and `{stiff[0]}` are given; give either the moduli "
+                "(youngs_modulus, shear_modulus) or the stiffnesses (stretch_stiffness, "
+                "bend_stiffness, twist_stiffness)"
+            )
+        if "fiber.shear_modulus" in v and "fiber.youngs_modulus" not in v:
+            raise _conflict("`fiber.shear_modulus` is given without `fiber.youngs_modulus`")
+        if moduli:
+            if r["fiber.shear_modulus"] is None:
+                r["fiber.shear_modulus"] = r["fiber.youngs_modulus"] / POISSON_DEFAULT_RATIO
+        else:
+            for effect, key in ELASTIC_KEYS:
+                if r[effect] and key not in v and n > 1:
+                    raise _conflict(
+                        f"{effect} is on, so the scene needs fiber.youngs_modulus (and optionally "
+                        f"fiber.shear_modulus) or `{key}`; or set {effect} = false"
+                    )
+                if not r[effect] and key in v:
+                    raise _conflict(f"`{key}` is given but {effect} = false")
+        on = r["effects.excluded_volume"]
+        if on and "effects.excluded_volume_stiffness" not in v:
+            raise _conflict(
+                "effects.excluded_volume = true needs `effects.excluded_volume_stiffness`"
+            )
+        if not on and "effects.excluded_volume_stiffness" in v:
+            raise _conflict(
+                "`effects.excluded_volume_stiffness` is given but effects.excluded_volume = false"
+            )
+
+    # rest shape
+    helix_keys = [k for k in ("fiber.helix_radius", "fiber.helix_pitch") if k in v]
+    if r["fiber.rest_shape"] == "helix":
+        for k in ("fiber.helix_radius", "fiber.helix_pitch"):
+            if k not in v:
+                raise _conflict(f"fiber.rest_shape = 'helix' needs `{k}`")
+        radius, pitch = r["fiber.helix_radius"], r["fiber.helix_pitch"]
+        reach = math.hypot(2 * radius, pitch / 2)  # the longest chord half a turn can span
+        if n > 1 and reach <= bond:
+            raise _conflict(
+                f"a helix of radius {radius:g} and pitch {pitch:g} cannot hold beads {bond:g} "
+                "apart (2a + gap): "
+                f"need √((2·helix_radius)² + (helix_pitch/2)²) > {bond:g}"
+            )
+    elif helix_keys:
+        raise _conflict(
+            f"`{helix_keys[0]}` is given but fiber.rest_shape = 'straight' (use 'helix')"
+        )
+
+    # initial placement
+    d = np.asarray(r["fiber.initial.direction"])
+    if np.linalg.norm(d) == 0:
+        raise bad_value(
+            "fiber.initial.direction", list(r["fiber.initial.direction"]), "a non-zero vector"
+        )
+    if (
+        abs(np.linalg.norm(d) - 1) > 1e-14
+    ):  # normalise once (so resolving a resolved scene changes nothing)
+        r["fiber.initial.direction"] = tuple(float(x) for x in d / np.linalg.norm(d))
+    kappa = r["fiber.initial.bend_curvature"]
+    if kappa is not None and kappa != 0:
+        if r["fiber.rest_shape"] != "straight":
+            raise _conflict("`fiber.initial.bend_curvature` needs fiber.rest_shape = 'straight'")
+        if (
+            abs(kappa) * bond / 2 >= 1
+            or n * 2 * math.asin(abs(kappa) * bond / 2) > 2 * math.pi + 1e-12
+        ):
+            limit = 2 * math.sin(math.pi / n) / bond
+            raise bad_value(
+                "fiber.initial.bend_curvature",
+                kappa,
+                f"|curvature| ≤ {limit:.6g} so that {n} beads {bond:g} apart fit on the arc "
+                "without overlapping",
+            )
+    if r["fiber.rest_shape"] == "helix" and n > 2:
+        x = rest_body_positions(r)
+        dist = np.linalg.norm(x[:, None] - x[None], axis=-1)[
+            np.abs(np.subtract.outer(range(n), range(n))) >= 2
+        ]
+        if dist.min() < 2 * r["fiber.bead_radius"] * (1 - 1e-9):
+            raise _conflict(
+                f"beads of the helix (radius {r['fiber.helix_radius']:g}, pitch "
+                f"{r['fiber.helix_pitch']:g}) overlap: closest non-neighbours are "
+                f"{dist.min():.4g} apart, less than 2a; raise the pitch"
+            )
+
+    # flow
+    kind = r["flow.type"]
+    if kind in FLOWS_WITH_RATE:
+        r["flow.rate"] = 1.0 if r["flow.rate"] is None else r["flow.rate"]
+        if "flow.velocity_gradient" in v:
+            raise _conflict(
+                f"`flow.velocity_gradient` is given but flow.type = {kind!r} "
+                "(use 'velocity_gradient')"
+            )
+    else:
+        if "flow.rate" in v:
+            raise _conflict(f"`flow.rate` is given but flow.type = {kind!r} takes no rate")
+        if kind == "velocity_gradient":
+            if "flow.velocity_gradient" not in v:
+                raise _conflict(
+                    "flow.type = 'velocity_gradient' needs `flow.velocity_gradient` (3×3, 1/time)"
+                )
+            L = np.asarray(r["flow.velocity_gradient"])
+            if abs(np.trace(L)) > 1e-10 * max(np.abs(L).max(), 1e-300):
+                raise bad_value(
+                    "flow.velocity_gradient",
+                    [list(row) for row in r["flow.velocity_gradient"]],
+                    f"traceless (incompressible flow), but the trace is {np.trace(L):.6g}",
+                )
+        elif "flow.velocity_gradient" in v:
+            raise _conflict("`flow.velocity_gradient` is given but flow.type = 'quiescent'")
+
+    # integrator and time
+    solver = r["integrator.solver"]
+    if SOLVERS[solver][1] == "fixed" and r["integrator.dt0"] is None:
+        raise _conflict(
+            f"integrator.solver = {solver!r} is a fixed-step solver and needs "
+            "`integrator.dt0` (time)"
+        )
+    duration, interval = r["time.duration"], r["time.save_interval"]
+    for k in ("time.duration", "time.save_interval"):
+        if r[k] is None:
+            raise ValueError(f"Scene key `{k}` is required ({SCENE_KEYS[k].unit}).")
+    if interval > duration:
+        raise bad_value("time.save_interval", interval, f"≤ time.duration = {duration:g}")
+    ratio = duration / interval
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise bad_value(
+            "time.save_interval", interval, f"a whole fraction of time.duration = {duration:g}"
+        )
+    if SOLVERS[solver][1] == "fixed":
+        per_segment = r["time.segment_saves"] * interval / r["integrator.dt0"]
+        if per_segment > r["integrator.max_steps"]:
+            raise _conflict(
+                f"{per_segment:.0f} fixed steps of dt0 = {r['integrator.dt0']:g} per segment "
+                "exceed "
+                f"integrator.max_steps = {r['integrator.max_steps']}"
+            )
+    return r
+
+
+def _toml_value(x) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int | float):
+        return repr(x)
+    if isinstance(x, str):
+        return json.dumps(x, ensure_ascii=False)
+    return "[" + ", ".join(_toml_value(e) for e in x) + "]"
+
+
+def _plain(x):
+    return [_plain(e) for e in x] if isinstance(x, tuple) else x
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """A validated scene. Immutable: change it with `replace` / `with_value`, which return new
+    scenes.
+
+    Index by dotted key: `scene["flow.rate"]` (resolved value; `None` where a key is absent).
+
+    Attributes:
+        given: the keys set explicitly (dotted key → value).
+        values: every key, resolved (defaults filled in, `None` = absent).
+        source: the file it came from, if any.
+    """
+
+    given: Mapping
+    values: Mapping
+    source: str | None = None
+
+    @classmethod
+    def _make(cls, given: Mapping, source: str | None = None) -> Scene:
+        given = {k: coerce(k, x) for k, x in given.items() if x is not None}
+        return cls(
+            types.MappingProxyType(given), types.MappingProxyType(_resolve(given, source)), source
+        )
+
+    def __getitem__(self, key: str):
+        if key not in self.values:
+            raise KeyError(f"No scene key {key!r}.{nearest(key, self.values)}")
+        return self.values[key]
+
+    @property
+    def name(self) -> str:
+        return self.values["name"]
+
+    def section(self, name: str) -> dict:
+        """The resolved keys of one section (`"fiber"`, `"flow"`, ...) that are set."""
+        return {
+            split_key(k)[1]: x
+            for k, x in self.values.items()
+            if split_key(k)[0] == name and x is not None
+        }
+
+    def replace(self, **changes) -> Scene:
+        """A new scene with some keys changed, by dotted key: `scene.replace(**{"flow.rate": 2.0})`.
+
+        A value of `None` removes the key (back to its default / absent).
+        """
+        for k in changes:
+            if k not in SCENE_KEYS:
+                raise ValueError(f"Unknown scene key `{k}`.{nearest(k, SCENE_KEYS)}")
+        return Scene._make({**self.given, **changes}, self.source)
+
+    def with_value(self, key: str, value) -> Scene:
+        """`replace` for a single key."""
+        return self.replace(**{key: value})
+
+    def to_dict(self) -> dict:
+        """Nested plain dict (TOML-shaped) of the resolved scene, absent keys left out."""
+        out: dict = {}
+        for k, x in self.values.items():
+            if x is None:
+                continue
+            node = out
+            *heads, last = k.split(".")
+            for h in heads:
+                node = node.setdefault(h, {})
+            node[last] = _plain(x)
+        return out
+
+    def to_toml(self) -> str:
+        """The resolved scene as TOML text (every default written out), with units as comments."""
+        lines = [
+            f"# jaxfiber scene {self.name!r} (every key, unit and default: `jaxfiber scene --keys`)"
+        ]
+        for section in SECTIONS:
+            keys = [
+                k for k in SCENE_KEYS if split_key(k)[0] == section and self.values[k] is not None
+            ]
+            if not keys:
+                continue
+            if section:
+                lines.append(f"\n[{section}]")
+            for k in keys:
+                unit = SCENE_KEYS[k].unit
+                comment = f"  # {unit}" if unit != "-" else ""
+                lines.append(f"{split_key(k)[1]} = {_toml_value(self.values[k])}{comment}")
+        return "\n".join(lines) + "\n"
+
+    def physics_differences(self, other: Scene) -> list[str]:
+        """Keys whose resolved values differ, ignoring `META_KEYS` (name, output path)."""
+        return [k for k in SCENE_KEYS if k not in META_KEYS and self.values[k] != other.values[k]]
+
+    def __eq__(self, other):
+        return isinstance(other, Scene) and dict(self.values) == dict(other.values)
+
+    def __hash__(self):
+        return hash(tuple(self.values.items()))
+
+    def __repr__(self):
+        src = f", source={self.source!r}" if self.source else ""
+        return f"Scene({self.name!r}, {self['fiber.model']}, n_beads={self['fiber.n_beads']}{src})"
+
+
+def scene_from_dict(d: Mapping, *, source: str | None = None) -> Scene:
+    """Validate a nested (TOML-shaped) dict; dotted keys such as `{"flow.rate": 2.0}` work too."""
+    if not isinstance(d, Mapping):
+        raise ValueError(f"A scene must be a table of sections, got {type(d).__name__}.")
+    return Scene._make(_flatten(d), source)
+
+
+def scene_from_toml(text: str, *, source: str | None = None) -> Scene:
+    """Parse and validate TOML scene text."""
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"not valid TOML: {e}") from None
+    return scene_from_dict(d, source=source)
+
+
+def _bundled(name: str):
+    return importlib.resources.files("jaxfiber.scene") / "scenes" / f"{name}.toml"
+
+
+def load_scene(path) -> Scene:
+    """Read a scene file; a bundled scene name (`BUNDLED_SCENES`, e.g. `"rigid_shear"`) works too.
+
+    Raises:
+        FileNotFoundError: no such file (and no bundled scene of that name).
+        ValueError: invalid TOML or scene, with the file name in the message.
+    """
+    p = pathlib.Path(path)
+    if not p.exists() and str(path) in BUNDLED_SCENES:
+        text, source = _bundled(str(path)).read_text(encoding="utf-8"), str(path)
+    elif not p.is_file():
+        raise FileNotFoundError(
+            f"No scene file {str(path)!r}; bundled scenes: {', '.join(BUNDLED_SCENES)}."
+            + nearest(str(path), BUNDLED_SCENES)
+        )
+    else:
+        text, source = p.read_text(encoding="utf-8"), str(p)
+    try:
+        return scene_from_toml(text, source=source)
+    except ValueError as e:
+        raise ValueError(f"{source}: {e}") from None
+
+
+def default_scene() -> Scene:
+    """The default scene (`jaxfiber/scene/scenes/default.toml`): a flexible 10-bead fiber in shear."""
+    return load_scene("default")
