@@ -62,8 +62,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber.hydro._basis import to_five
 from jaxfiber.hydro._assembly import fts_matrix
+from jaxfiber.hydro._basis import to_five
 from jaxfiber.hydro._linalg import cho_solve
 from jaxfiber.hydro._pair import ft_apply, ft_block, fts_apply, fts_block
 

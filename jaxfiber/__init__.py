@@ -19,11 +19,11 @@ from .dynamics import (
 )
 from .energy import (
     AbstractEnergy as AbstractEnergy,
-    Bending as Bending,
+    Bend as Bend,
     BodyForce as BodyForce,
     ExcludedVolume as ExcludedVolume,
-    Stretching as Stretching,
-    Torsion as Torsion,
+    Stretch as Stretch,
+    Twist as Twist,
 )
 from .flow import (
     LinearFlow as LinearFlow,

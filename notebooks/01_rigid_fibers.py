@@ -36,12 +36,10 @@ import numpy as np
 from IPython.display import Image, display
 
 from jaxfiber import analysis as rh
-from jaxfiber.geometry._shapes import straight_positions
 from jaxfiber.apps._study import study_rigid
+from jaxfiber.geometry._shapes import straight_positions
 
-FULL = (
-    False  # True: N = 2, 3, 5, 8, 10, 15, 20, 30 (a few minutes on a laptop CPU); False: N = 2, 5
-)
+FULL = False  # True: N = 2, 3, 5, 8, 10, 15, 20, 30 (a few minutes on a laptop CPU); False: N = 2, 5
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
 
 # %% [markdown]

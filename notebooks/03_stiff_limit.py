@@ -46,9 +46,7 @@ else:
 display(Image(os.path.join(OUT, "stiff_limit.png")))
 
 # %%
-print(
-    f"{'level':>10} {'E*':>8} {'γ̇T':>10} {'rigid':>10} {'rel':>9} {'<[η]>':>9} {'rigid':>9} {'rel':>9} {'<[N1]>':>9}"
-)
+print(f"{'level':>10} {'E*':>8} {'γ̇T':>10} {'rigid':>10} {'rel':>9} {'<[η]>':>9} {'rigid':>9} {'rel':>9} {'<[N1]>':>9}")
 for r in rows:
     print(
         f"{r['hydrodynamics']:>10} {r['stiffness']:8.0f} {r['period_strain']:10.5f} {r['rigid_period_strain']:10.5f} "

@@ -86,9 +86,7 @@ print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_ste
 
 # %%
 start = scene(3 * TRUE_KB)
-result = jf.apps.fit(
-    start, observed, ("bend_stiffness",), loss="final_shape", optimizer="lbfgs", max_iterations=30
-)
+result = jf.apps.fit(start, observed, ("bend_stiffness",), loss="final_shape", optimizer="lbfgs", max_iterations=30)
 print(result.summary())
 
 # %% [markdown]

@@ -428,9 +428,7 @@ def rigid_body_response(x, a, eta, L, level, force=None, torque=None) -> dict:
     bead_forces = -f[: 3 * n].reshape(n, 3)
     bead_torques = -f[3 * n : 6 * n].reshape(n, 3)
     if level == "fts":
-        bead_stresslets = np.array(
-            [-vec5_to_tensor(f[6 * n + 5 * i : 6 * n + 5 * i + 5]) for i in range(n)]
-        )
+        bead_stresslets = np.array([-vec5_to_tensor(f[6 * n + 5 * i : 6 * n + 5 * i + 5]) for i in range(n)])
     elif level == "free_drain":
         bead_stresslets = np.array([20.0 / 3.0 * np.pi * eta * a**3 * E for _ in range(n)])
     else:

@@ -10,8 +10,8 @@ import pytest
 from scene_cases import TINY, tiny, toml_of
 
 import jaxfiber as jf
-from jaxfiber.cli._main import main
 from jaxfiber.analysis import rigid_in_plane_orbit
+from jaxfiber.cli._main import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

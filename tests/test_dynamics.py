@@ -8,11 +8,11 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber.dynamics._build import flexible_fiber, rigid_fiber
-from jaxfiber.geometry._states import FiberState
-from jaxfiber.geometry._shapes import frames_along_bonds, helix_positions, straight_positions
 from jaxfiber.forces._generalized import generalized_forces
-from jaxfiber.integrate._simulate import result_message, simulate
 from jaxfiber.geometry._quaternion import from_rotation_vector, multiply, rotate
+from jaxfiber.geometry._shapes import frames_along_bonds, helix_positions, straight_positions
+from jaxfiber.geometry._states import FiberState
+from jaxfiber.integrate._simulate import result_message, simulate
 
 A = 1.0
 ETA = 1.0
@@ -74,8 +74,12 @@ def test_internal_forces_and_torques_sum_to_zero(level):
     """Elastic + non-slip forces: zero net force and zero net torque about the origin (1e-10 relative)."""
     model, _ = _model(n=6, level=level, flow=jf.simple_shear(1.0))
     state = _bent_state(6, 0.4)
-    state = FiberState(state.positions, multiply(state.orientations, from_rotation_vector(
-        jnp.asarray(np.random.default_rng(1).normal(size=(6, 3)) * 0.05))))
+    state = FiberState(
+        state.positions,
+        multiply(
+            state.orientations, from_rotation_vector(jnp.asarray(np.random.default_rng(1).normal(size=(6, 3)) * 0.05))
+        ),
+    )
     d = model.dynamics(state)
     x = state.positions
     scale = max(float(jnp.abs(f).max()) for f in d.forces.values())
@@ -93,15 +97,16 @@ def test_torque_is_derivative_along_rotation():
     state = _bent_state(5, 0.5)
     twist = from_rotation_vector(jnp.asarray(np.random.default_rng(3).normal(size=(5, 3)) * 0.2))
     state = FiberState(state.positions, multiply(state.orientations, twist))
-    _, torques = generalized_forces(lambda x, q: model.energy(FiberState(x, q)),
-                                    state.positions, state.orientations)
+    _, torques = generalized_forces(lambda x, q: model.energy(FiberState(x, q)), state.positions, state.orientations)
     h = 1e-6
     for bead, axis in [(1, 0), (2, 2), (4, 1)]:
         phi = np.zeros((5, 3))
         phi[bead, axis] = h
+
         def e(sign):
             q = multiply(from_rotation_vector(jnp.asarray(sign * phi)), state.orientations)
             return model.energy(FiberState(state.positions, q))
+
         fd = -(e(1) - e(-1)) / (2 * h)
         np.testing.assert_allclose(torques[bead, axis], fd, rtol=1e-6, atol=1e-7 * float(jnp.abs(torques).max()))
 
@@ -156,8 +161,13 @@ def test_helical_rest_shape_is_kept_in_quiescent_fluid():
 def test_rigid_fiber_free_drain_jeffery_period():
     """Rigid chain of touching beads, free drain, simple shear: γ̇T = 2π(r_e + 1/r_e), r_e = √((N²+1)/2), 1e-4."""
     n = 10
-    model, state = rigid_fiber(straight_positions(n, 2 * A), bead_radius=A, viscosity=ETA,
-                               flow=jf.simple_shear(1.0), hydrodynamics="free_drain")
+    model, state = rigid_fiber(
+        straight_positions(n, 2 * A),
+        bead_radius=A,
+        viscosity=ETA,
+        flow=jf.simple_shear(1.0),
+        hydrodynamics="free_drain",
+    )
     r_e = np.sqrt((n**2 + 1) / 2)
     period = 2 * np.pi * (r_e + 1 / r_e)
     ts = jnp.linspace(0, period, 41)
@@ -182,8 +192,9 @@ def _stiff_rate_errors(level, k, n=6):
     assert result_message(sol)[0], result_message(sol)
     last = jax.tree.map(lambda a: a[-1], sol.ys)
     d = model.dynamics(last)
-    rigid = jf.rigid_body_response(last.positions, bead_radius=A, viscosity=ETA,
-                                   velocity_gradient=jf.simple_shear(1.0), hydrodynamics=level)
+    rigid = jf.rigid_body_response(
+        last.positions, bead_radius=A, viscosity=ETA, velocity_gradient=jf.simple_shear(1.0), hydrodynamics=level
+    )
     w_rigid = abs(float(rigid.angular_velocity[2]))
     p = last.positions[-1] - last.positions[0]
     p_dot = d.velocities[-1] - d.velocities[0]
@@ -212,8 +223,9 @@ def _n_eqns(model, state):
 
 def test_absent_effects_shrink_the_program():
     """Each effect switched off removes operations from the traced program (not a multiplication by zero)."""
-    full, s = _model(n=5, level="ft", excluded_volume_stiffness=5.0, body_force=[0.0, -1.0, 0.0],
-                     flow=jf.simple_shear(1.0))
+    full, s = _model(
+        n=5, level="ft", excluded_volume_stiffness=5.0, body_force=[0.0, -1.0, 0.0], flow=jf.simple_shear(1.0)
+    )
     n_full = _n_eqns(full, s)
     variants = {
         "stretch": dict(stretch_stiffness=None),
@@ -223,9 +235,17 @@ def test_absent_effects_shrink_the_program():
         "body_force": dict(body_force=None),
         "non_slip": dict(non_slip=False),
     }
-    base = dict(bead_radius=A, viscosity=ETA, stretch_stiffness=200.0, bend_stiffness=50.0, twist_stiffness=40.0,
-                flow=jf.simple_shear(1.0), hydrodynamics="ft", excluded_volume_stiffness=5.0,
-                body_force=[0.0, -1.0, 0.0])
+    base = dict(
+        bead_radius=A,
+        viscosity=ETA,
+        stretch_stiffness=200.0,
+        bend_stiffness=50.0,
+        twist_stiffness=40.0,
+        flow=jf.simple_shear(1.0),
+        hydrodynamics="ft",
+        excluded_volume_stiffness=5.0,
+        body_force=[0.0, -1.0, 0.0],
+    )
     for name, change in variants.items():
         model, st = flexible_fiber(straight_positions(5, 2 * A), **{**base, **change})
         assert _n_eqns(model, st) < n_full, name
@@ -236,15 +256,23 @@ def test_absent_effects_shrink_the_program():
 
 def test_changing_parameter_values_does_not_retrace():
     """One compilation serves every stiffness, viscosity and shear rate (same structure)."""
+
     @eqx.filter_jit
     @eqx.debug.assert_max_traces(max_traces=1)
     def step(model, state):
         return model.vector_field(0.0, state)
 
     for k, eta, rate in [(10.0, 1.0, 1.0), (20.0, 2.0, 0.5), (5.0, 0.3, 3.0)]:
-        model, st = flexible_fiber(straight_positions(5, 2 * A), bead_radius=A, viscosity=eta,
-                                   stretch_stiffness=4 * k, bend_stiffness=k, twist_stiffness=k,
-                                   flow=jf.simple_shear(rate), hydrodynamics="ft")
+        model, st = flexible_fiber(
+            straight_positions(5, 2 * A),
+            bead_radius=A,
+            viscosity=eta,
+            stretch_stiffness=4 * k,
+            bend_stiffness=k,
+            twist_stiffness=k,
+            flow=jf.simple_shear(rate),
+            hydrodynamics="ft",
+        )
         step(model, st)
 
 
@@ -256,6 +284,7 @@ def test_failure_is_reported_and_partial_trajectory_kept():
     ok, msg = result_message(sol)
     assert not ok and "max_steps" in msg
     from jaxfiber.integrate._simulate import last_finite_index
+
     k = last_finite_index(sol)
     assert 0 <= k < 10
     assert np.all(np.isfinite(np.asarray(sol.ys.positions[: k + 1])))
@@ -267,9 +296,15 @@ def test_trajectory_gradient_matches_finite_differences():
     ts = jnp.linspace(0, 5.0, 6)
 
     def loss(kb):
-        model, _ = flexible_fiber(straight_positions(5, 2 * A), bead_radius=A, viscosity=ETA,
-                                  stretch_stiffness=80.0, bend_stiffness=kb, twist_stiffness=10.0,
-                                  hydrodynamics="free_drain")
+        model, _ = flexible_fiber(
+            straight_positions(5, 2 * A),
+            bead_radius=A,
+            viscosity=ETA,
+            stretch_stiffness=80.0,
+            bend_stiffness=kb,
+            twist_stiffness=10.0,
+            hydrodynamics="free_drain",
+        )
         sol = simulate(model, state, ts, rtol=1e-10, atol=1e-12)
         ee = sol.ys.positions[:, -1] - sol.ys.positions[:, 0]
         return jnp.sum(jnp.sum(ee * ee, axis=-1))

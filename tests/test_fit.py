@@ -286,9 +286,9 @@ def test_bad_parameter_names(target, params, match):
 
 
 def test_parameter_of_an_absent_term_is_named():
-    scene = helix_scene().replace(**{"effects.torsion": False, "fiber.twist_stiffness": None})
+    scene = helix_scene().replace(**{"effects.twist": False, "fiber.twist_stiffness": None})
     x = np.zeros((5, 5, 3))
-    with pytest.raises(ValueError, match="effects.torsion = false"):
+    with pytest.raises(ValueError, match="effects.twist = false"):
         _fit.fit(scene, {"time": 0.5 * np.arange(5), "positions": x}, ("k_t",), progress=False)
 
 

@@ -59,9 +59,7 @@ def test_dbb_fig1_fifteen_sphere_chain_sedimenting_broadside(level):
     np.testing.assert_allclose(lam[7:], DBB_FTS_RPY, atol=ATOL_4DP, rtol=0)
     np.testing.assert_allclose(lam[7:], DBB_SCRAPED, atol=ATOL_DBB, rtol=0)
     np.testing.assert_allclose(lam, lam[::-1], rtol=1e-13)
-    np.testing.assert_allclose(
-        u[:, 2], 0.0, atol=1e-15
-    )  # no motion out of the plane of chain and force
+    np.testing.assert_allclose(u[:, 2], 0.0, atol=1e-15)  # no motion out of the plane of chain and force
 
 
 @pytest.mark.parametrize("level", ("fts", "ft"))
@@ -129,9 +127,7 @@ def test_rigid_body_moves_every_bead_rigidly_and_balances_the_load(level):
     bead torques plus moments to −T about the centre (1e-12 relative); the solve_mobility
     velocities of the beads under those bead loads are exactly V + ω×(x − x_c) and ω (1e-10
     relative)."""
-    x = np.array(
-        [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.9, 0.6, 0.0], [5.5, 1.7, 0.4], [6.8, 3.2, 0.9]]
-    )
+    x = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.9, 0.6, 0.0], [5.5, 1.7, 0.4], [6.8, 3.2, 0.9]])
     grad_u = np.array([[0.1, 0.8, 0.0], [0.2, -0.3, 0.4], [-0.5, 0.1, 0.2]])
     force = np.array([0.3, -1.0, 0.5])
     torque = np.array([0.2, 0.4, -0.7])
@@ -139,19 +135,11 @@ def test_rigid_body_moves_every_bead_rigidly_and_balances_the_load(level):
     rel = np.asarray(x - x.mean(axis=0))
     bf, bt = np.asarray(res.bead_forces), np.asarray(res.bead_torques)
     np.testing.assert_allclose(bf.sum(0), -force, rtol=RTOL_EXACT, atol=1e-13)
-    np.testing.assert_allclose(
-        bt.sum(0) + np.cross(rel, bf).sum(0), -torque, rtol=RTOL_EXACT, atol=1e-13
-    )
-    check = solve(
-        x, -bf, -bt, bead_radius=1.0, viscosity=1.0, velocity_gradient=grad_u, hydrodynamics=level
-    )
+    np.testing.assert_allclose(bt.sum(0) + np.cross(rel, bf).sum(0), -torque, rtol=RTOL_EXACT, atol=1e-13)
+    check = solve(x, -bf, -bt, bead_radius=1.0, viscosity=1.0, velocity_gradient=grad_u, hydrodynamics=level)
     v, w = np.asarray(res.velocity), np.asarray(res.angular_velocity)
     u_rigid = v[None] + np.cross(w[None], rel)
     scale = np.abs(u_rigid).max()
     np.testing.assert_allclose(check.velocities, u_rigid, rtol=0, atol=1e-10 * scale)
-    np.testing.assert_allclose(
-        check.angular_velocities, np.broadcast_to(w, (5, 3)), rtol=0, atol=1e-10 * scale
-    )
-    np.testing.assert_allclose(
-        check.stresslets, res.bead_stresslets, rtol=0, atol=1e-10 * np.abs(res.stresslet).max()
-    )
+    np.testing.assert_allclose(check.angular_velocities, np.broadcast_to(w, (5, 3)), rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(check.stresslets, res.bead_stresslets, rtol=0, atol=1e-10 * np.abs(res.stresslet).max())

@@ -44,9 +44,7 @@ def test_non_finite_positions_name_the_bead_and_component(call, bad):
     x[3, 1] = bad
     with pytest.raises(
         ValueError,
-        match=re.escape(
-            "`positions` must be finite; non-finite entries at (bead, component) [[3, 1]]"
-        ),
+        match=re.escape("`positions` must be finite; non-finite entries at (bead, component) [[3, 1]]"),
     ):
         ENTRY_POINTS[call](x=x)
 
@@ -75,9 +73,7 @@ def test_non_positive_or_non_finite_radius_and_viscosity(call, name, value):
 @entry
 @pytest.mark.parametrize("name", ("bead_radius", "viscosity"))
 def test_non_scalar_radius_and_viscosity(call, name):
-    with pytest.raises(
-        ValueError, match=re.escape(f"`{name}` must be a scalar") + r".*got shape \(2,\)"
-    ):
+    with pytest.raises(ValueError, match=re.escape(f"`{name}` must be a scalar") + r".*got shape \(2,\)"):
         ENTRY_POINTS[call](**{name: np.array([1.0, 2.0])})
 
 
@@ -104,8 +100,7 @@ def test_velocity_gradient_wrong_shape_or_non_finite(call):
 def test_forces_and_torques_must_match_positions(name, shape):
     with pytest.raises(
         ValueError,
-        match=re.escape(f"`{name}` must have shape (5, 3) to match `positions`")
-        + rf".*got {re.escape(str(shape))}",
+        match=re.escape(f"`{name}` must have shape (5, 3) to match `positions`") + rf".*got {re.escape(str(shape))}",
     ):
         _solve(**{name: np.ones(shape)})
 
@@ -120,9 +115,7 @@ def test_non_finite_forces_and_torques(name):
 
 @pytest.mark.parametrize("name", ("force", "torque"))
 def test_rigid_body_load_shape_and_finiteness(name):
-    with pytest.raises(
-        ValueError, match=re.escape(f"`{name}` must have shape (3,)") + r".*got \(5, 3\)"
-    ):
+    with pytest.raises(ValueError, match=re.escape(f"`{name}` must have shape (3,)") + r".*got \(5, 3\)"):
         _rigid(**{name: np.ones((5, 3))})
     with pytest.raises(ValueError, match=f"`{name}` must be finite"):
         _rigid(**{name: np.array([1.0, np.inf, 0.0])})
@@ -145,9 +138,7 @@ def test_unknown_hydrodynamics_string_suggests_the_closest_level(call):
 @entry
 @pytest.mark.parametrize("bad", ("lubrication", 3, None))
 def test_unknown_hydrodynamics_without_close_match(call, bad):
-    with pytest.raises(
-        ValueError, match=rf"`hydrodynamics` must be one of .*got {re.escape(repr(bad))}\.$"
-    ):
+    with pytest.raises(ValueError, match=rf"`hydrodynamics` must be one of .*got {re.escape(repr(bad))}\.$"):
         ENTRY_POINTS[call](hydrodynamics=bad)
 
 

@@ -71,9 +71,7 @@ def test_scalar_function_is_continuous_and_c1_at_contact(name):
         1.0,
     ):  # the joined function takes the overlap branch below 2 and the far branch above
         rho = jnp.asarray(2.0 + side * h)
-        np.testing.assert_allclose(
-            getattr(pair_scalars(rho), name), value + side * h * slope, atol=1e-13
-        )
+        np.testing.assert_allclose(getattr(pair_scalars(rho), name), value + side * h * slope, atol=1e-13)
         np.testing.assert_allclose(_grad(pair_scalars, name)(rho), slope, atol=1e-6)
 
 
@@ -82,9 +80,7 @@ def test_overlap_branch_equals_self_mobility_at_zero_separation(name):
     """ρ = 0: x^a = y^a = 1, x^c = y^c = 3/4, x^m = y^m = z^m = 9/10, others 0 (§2.4), exactly;
     gradient finite."""
     zero = jnp.asarray(0.0)
-    np.testing.assert_allclose(
-        getattr(pair_scalars(zero), name), SELF_VALUES[name], rtol=RTOL_EXACT, atol=1e-16
-    )
+    np.testing.assert_allclose(getattr(pair_scalars(zero), name), SELF_VALUES[name], rtol=RTOL_EXACT, atol=1e-16)
     assert np.isfinite(_grad(pair_scalars, name)(zero))
 
 
@@ -139,9 +135,7 @@ def _configurations():
     cloud = rng.uniform(-2.0, 2.0, (10, 3))  # unit radius ⇒ many overlaps
     dense_cloud = rng.uniform(-0.8, 0.8, (8, 3))  # nearly all pairs overlap
     chain = np.stack([0.7 * np.arange(9), 0.1 * np.sin(np.arange(9)), np.zeros(9)], -1)
-    contact = np.array(
-        [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, np.sqrt(3.0), 0.0], [1.0, 0.5, 1.9]]
-    )
+    contact = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, np.sqrt(3.0), 0.0], [1.0, 0.5, 1.9]])
     return {"cloud": cloud, "dense_cloud": dense_cloud, "chain": chain, "contact": contact}
 
 
@@ -184,9 +178,7 @@ def test_coincident_beads_give_positive_semidefinite_matrix_with_self_block_coup
     offsets = np.cumsum((0,) + fields[:-1]) * n
 
     def rows(bead):
-        return np.concatenate(
-            [o + bead * f + np.arange(f) for o, f in zip(offsets, fields, strict=True)]
-        )
+        return np.concatenate([o + bead * f + np.arange(f) for o, f in zip(offsets, fields, strict=True)])
 
     np.testing.assert_allclose(m[np.ix_(rows(4), rows(7))], m[np.ix_(rows(4), rows(4))], atol=1e-15)
     np.testing.assert_allclose(m[rows(4)], m[rows(7)], atol=1e-15)

@@ -37,9 +37,7 @@ def _flow_parts(L):
 def test_single_sphere_velocity_angular_velocity_and_stresslet(level):
     """U = L·x + F/(6πηa), Ω = Ω∞ + T/(8πηa³), S^H = (20/3)πηa³E (0 at FT), all to 1e-13
     relative."""
-    res = solve(
-        X0, FORCE, TORQUE, bead_radius=A, viscosity=ETA, velocity_gradient=L, hydrodynamics=level
-    )
+    res = solve(X0, FORCE, TORQUE, bead_radius=A, viscosity=ETA, velocity_gradient=L, hydrodynamics=level)
     e, omega = _flow_parts(L)
     u_expected = X0 @ L.T + FORCE / (6 * np.pi * ETA * A)
     w_expected = omega[None] + TORQUE / (8 * np.pi * ETA * A**3)
@@ -55,9 +53,7 @@ def test_single_sphere_in_pure_strain_gives_intrinsic_viscosity_five_halves(leve
     = E·x, Ω = 0."""
     e = np.array([[0.3, 0.5, 0.0], [0.5, -0.1, -0.4], [0.0, -0.4, -0.2]])
     zero = np.zeros((1, 3))  # explicit zeros (not None) reuse the compiled call of the first test
-    res = solve(
-        X0, zero, zero, bead_radius=A, viscosity=ETA, velocity_gradient=e, hydrodynamics=level
-    )
+    res = solve(X0, zero, zero, bead_radius=A, viscosity=ETA, velocity_gradient=e, hydrodynamics=level)
     s = np.asarray(res.stresslets[0])
     volume = 4.0 / 3.0 * np.pi * A**3
     # σ^p = n S^H = 2 η [η] φ E with φ = n V  ⇒  [η] = S^H:E / (2 η V E:E)
@@ -85,9 +81,7 @@ def test_single_sphere_rigid_body_with_force_and_torque(level):
     )
     e, omega = _flow_parts(L)
     np.testing.assert_allclose(res.velocity, L @ X0[0] + f / (6 * np.pi * ETA * A), rtol=RTOL_EXACT)
-    np.testing.assert_allclose(
-        res.angular_velocity, omega + t / (8 * np.pi * ETA * A**3), rtol=RTOL_EXACT
-    )
+    np.testing.assert_allclose(res.angular_velocity, omega + t / (8 * np.pi * ETA * A**3), rtol=RTOL_EXACT)
     np.testing.assert_allclose(res.bead_forces[0], -f, rtol=RTOL_EXACT)
     np.testing.assert_allclose(res.bead_torques[0], -t, rtol=RTOL_EXACT)
     s_expected = (0.0 if level == "ft" else 20.0 / 3.0 * np.pi * ETA * A**3) * e
@@ -108,7 +102,5 @@ def test_rigid_sphere_sediments_with_stokes_velocity_at_every_level():
             force=f,
             torque=np.zeros(3),
         )
-        np.testing.assert_allclose(
-            res.velocity, f / (6 * np.pi * ETA * A), rtol=RTOL_EXACT, atol=1e-16
-        )
+        np.testing.assert_allclose(res.velocity, f / (6 * np.pi * ETA * A), rtol=RTOL_EXACT, atol=1e-16)
         np.testing.assert_allclose(res.angular_velocity, 0.0, atol=1e-16)

@@ -34,9 +34,7 @@ XS, F, T = _batch()
 
 
 def _solve(x, level):
-    return jf.solve_mobility(
-        x, F, T, bead_radius=A, viscosity=ETA, velocity_gradient=GRAD_U, hydrodynamics=level
-    )
+    return jf.solve_mobility(x, F, T, bead_radius=A, viscosity=ETA, velocity_gradient=GRAD_U, hydrodynamics=level)
 
 
 def _rigid(x, level):
@@ -54,9 +52,7 @@ def _rigid(x, level):
 def _assert_trees_close(a, b, rtol):
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         y = np.asarray(y)
-        np.testing.assert_allclose(
-            np.asarray(x), y, rtol=0, atol=rtol * max(np.abs(y).max(), 1e-300)
-        )
+        np.testing.assert_allclose(np.asarray(x), y, rtol=0, atol=rtol * max(np.abs(y).max(), 1e-300))
 
 
 _JITTED = {}
@@ -81,9 +77,7 @@ def test_jit_of_vmap_over_configurations_equals_single_calls(fn, level):
     singles = [_jitted(fn, level)(XS[i]) for i in range(XS.shape[0])]
     stacked = jax.tree.map(lambda *leaves: jnp.stack(leaves), *singles)
     _assert_trees_close(batched, stacked, RTOL_TRANSFORM)
-    spread = np.abs(
-        np.asarray(jax.tree.leaves(batched)[0])[1:] - np.asarray(jax.tree.leaves(batched)[0])[:1]
-    )
+    spread = np.abs(np.asarray(jax.tree.leaves(batched)[0])[1:] - np.asarray(jax.tree.leaves(batched)[0])[:1])
     assert spread.max() > 1e-3  # the configurations really differ
 
 
@@ -172,9 +166,7 @@ def test_float32_inputs_give_float32_outputs(fn, level):
             force=force,
             torque=torque,
         )
-        res32 = jax.jit(call)(
-            f32(XS[0]), f32(GRAD_U), f32(A), f32(ETA), f32([0.2, -0.5, 0.1]), f32([0.0, 0.3, -0.2])
-        )
+        res32 = jax.jit(call)(f32(XS[0]), f32(GRAD_U), f32(A), f32(ETA), f32([0.2, -0.5, 0.1]), f32([0.0, 0.3, -0.2]))
     for leaf in jax.tree.leaves(res32):
         assert leaf.dtype == jnp.float32, leaf.dtype
     _assert_trees_close(res32, _jitted(fn, level)(XS[0]), F32_RTOL)
@@ -196,17 +188,13 @@ def test_float32_positions_with_python_scalars_stay_float32():
     assert {leaf.dtype for leaf in jax.tree.leaves(res)} == {jnp.dtype(jnp.float32)}
 
 
-@pytest.mark.parametrize(
-    "hydro", (jf.FreeDrain(), jf.ForceTorque(), jf.ForceTorqueStresslet()), ids=LEVELS
-)
+@pytest.mark.parametrize("hydro", (jf.FreeDrain(), jf.ForceTorque(), jf.ForceTorqueStresslet()), ids=LEVELS)
 def test_float32_matrices_and_matrix_free_apply_stay_float32(hydro):
     """Dense matrix and matrix-free mat-vec keep float32 (and agree to 1e-5 relative in float32)."""
     x32 = jnp.asarray(XS[0], jnp.float32)
     v32 = jnp.ones(hydro.n_per_bead * x32.shape[0], jnp.float32)
     m = eqx.filter_jit(lambda h, x: h.matrix(x, jnp.float32(A), jnp.float32(ETA)))(hydro, x32)
-    mv = eqx.filter_jit(lambda h, x, v: h.apply(x, v, jnp.float32(A), jnp.float32(ETA)))(
-        hydro, x32, v32
-    )
+    mv = eqx.filter_jit(lambda h, x, v: h.apply(x, v, jnp.float32(A), jnp.float32(ETA)))(hydro, x32, v32)
     assert m.dtype == jnp.float32 and mv.dtype == jnp.float32
     np.testing.assert_allclose(mv, m @ v32, rtol=0, atol=1e-5 * float(jnp.abs(m @ v32).max()))
 

@@ -131,9 +131,7 @@ def test_rpy_pair_functions_approach_exact_data_with_distance():
     errs = []
     for rho in sorted(KK_TABLE):
         got = _kk_mobility_functions(np.asarray(ft_matrix(_pair(rho), 1.0, 1.0)), 1.0, 1.0)
-        errs.append(
-            [abs(got[k] - KK_TABLE[rho][k][0]) / abs(KK_TABLE[rho][k][0]) for k in ("xa12", "ya12")]
-        )
+        errs.append([abs(got[k] - KK_TABLE[rho][k][0]) / abs(KK_TABLE[rho][k][0]) for k in ("xa12", "ya12")])
     errs = np.array(errs)
     assert np.all(np.diff(errs[:, 0]) < 0), errs
     assert np.all(np.diff(errs[:, 1]) < 0), errs
@@ -232,24 +230,16 @@ def test_stokes_radius_of_overlapping_doublet_ft_matches_pygrpy():
     np.testing.assert_allclose(radius, 1.1860816944024204, rtol=1e-12)
 
 
-@pytest.mark.parametrize(
-    ("level", "expected", "rtol"), [("ft", 1.1860816944024204, 1e-12), ("fts", 1.2123153, 1e-6)]
-)
+@pytest.mark.parametrize(("level", "expected", "rtol"), [("ft", 1.1860816944024204, 1e-12), ("fts", 1.2123153, 1e-6)])
 def test_stokes_radius_of_overlapping_doublet_from_rigid_body_response(level, expected, rtol):
     """Same body through `rigid_body_response` with a prescribed force: for this symmetric body V
     = μ_tt·F, so tr(μ_tt) = (V_x/F_x + 2 V_y/F_y). FT: PyGRPY value to 1e-12; FTS (11N rigid
     body, §0 #7): 1.2123153 to 1e-6."""
     a, eta = 1.0, 1.0
     x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    vx = rigid(
-        x, bead_radius=a, viscosity=eta, hydrodynamics=level, force=np.array([1.0, 0, 0])
-    ).velocity
-    vy = rigid(
-        x, bead_radius=a, viscosity=eta, hydrodynamics=level, force=np.array([0, 1.0, 0])
-    ).velocity
-    np.testing.assert_allclose(
-        [vx[1], vx[2], vy[0], vy[2]], 0.0, atol=1e-15
-    )  # no translation–translation coupling
+    vx = rigid(x, bead_radius=a, viscosity=eta, hydrodynamics=level, force=np.array([1.0, 0, 0])).velocity
+    vy = rigid(x, bead_radius=a, viscosity=eta, hydrodynamics=level, force=np.array([0, 1.0, 0])).velocity
+    np.testing.assert_allclose([vx[1], vx[2], vy[0], vy[2]], 0.0, atol=1e-15)  # no translation–translation coupling
     trace = float(vx[0]) + 2 * float(vy[1])  # μ_yy = μ_zz by symmetry about the x axis
     radius = 1 / (6 * PI * eta * trace / 3)
     np.testing.assert_allclose(radius, expected, rtol=rtol)
@@ -274,25 +264,20 @@ def test_pair_blocks_match_dimensional_rpy_forms(rho):
     m = np.asarray(ft_matrix(x, a, eta))
     eye, ee = np.eye(3), np.outer(e, e)
     if rho >= 2:
-        mu_tt = ((1 + 2 * a**2 / (3 * r**2)) * eye + (1 - 2 * a**2 / r**2) * ee) / (
-            8 * PI * eta * r
-        )
+        mu_tt = ((1 + 2 * a**2 / (3 * r**2)) * eye + (1 - 2 * a**2 / r**2) * ee) / (8 * PI * eta * r)
         mu_rr = (3 * ee - eye) / (16 * PI * eta * r**3)
         mu_tr = -_cross(e) / (8 * PI * eta * r**2)
     else:
         mu_tt = ((1 - 9 * r / (32 * a)) * eye + (3 * r / (32 * a)) * ee) / (6 * PI * eta * a)
         mu_rr = (
-            (1 - 27 * r / (32 * a) + 5 * r**3 / (64 * a**3)) * eye
-            + (9 * r / (32 * a) - 3 * r**3 / (64 * a**3)) * ee
+            (1 - 27 * r / (32 * a) + 5 * r**3 / (64 * a**3)) * eye + (9 * r / (32 * a) - 3 * r**3 / (64 * a**3)) * ee
         ) / (8 * PI * eta * a**3)
         mu_tr = -(r / a) * (1 - 3 * r / (8 * a)) * _cross(e) / (16 * PI * eta * a**2)
     scale = np.abs(mu_tt).max()
     np.testing.assert_allclose(m[0:3, 3:6], mu_tt, rtol=1e-12, atol=1e-14 * scale)
     np.testing.assert_allclose(m[6:9, 9:12], mu_rr, rtol=1e-12, atol=1e-14 * np.abs(mu_rr).max())
     np.testing.assert_allclose(m[0:3, 9:12], mu_tr, rtol=1e-12, atol=1e-14 * np.abs(mu_tr).max())
-    np.testing.assert_allclose(
-        m[6:9, 3:6], mu_tr, rtol=1e-12, atol=1e-14 * np.abs(mu_tr).max()
-    )  # Ω₁←F₂ likewise
+    np.testing.assert_allclose(m[6:9, 3:6], mu_tr, rtol=1e-12, atol=1e-14 * np.abs(mu_tr).max())  # Ω₁←F₂ likewise
     if rho == 1000.0:
         oseen = (eye + ee) / (8 * PI * eta * r)
         np.testing.assert_allclose(m[0:3, 3:6], oseen, rtol=3e-6, atol=3e-6 * scale)

@@ -9,11 +9,11 @@ import pytest
 from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
-import jaxfiber.integrate._simulate as integrate
 import jaxfiber.apps._run as run_module
+import jaxfiber.integrate._simulate as integrate
+from jaxfiber.apps._run import _diagnostics
 from jaxfiber.integrate._simulate import simulate
 from jaxfiber.io._files import TrajectoryFile
-from jaxfiber.apps._run import _diagnostics
 from jaxfiber.scene._scene import scene_from_toml
 
 EXACT = 1e-12
@@ -45,9 +45,7 @@ def tiny_run(tmp_path_factory):
 
 def test_run_writes_every_dataset_with_units_and_metadata(tiny_run):
     result, out, _ = tiny_run
-    assert (
-        result.ok and result.status == "successful" and result.n_saved == 9 and result.t_end == 2.0
-    )
+    assert result.ok and result.status == "successful" and result.n_saved == 9 and result.t_end == 2.0
     n, N = 9, 3
     assert out["time"].shape == (n,)
     for name in (
@@ -59,17 +57,11 @@ def test_run_writes_every_dataset_with_units_and_metadata(tiny_run):
     ):
         assert out[name].shape == (n, N, 3), name
     assert out["orientations"].shape == (n, N, 4) and out["stresslets"].shape == (n, N, 3, 3)
-    assert (
-        sorted(out["forces"]) == sorted(out["torques"]) == ["bend", "non_slip", "stretch", "twist"]
-    )
+    assert sorted(out["forces"]) == sorted(out["torques"]) == ["bend", "non_slip", "stretch", "twist"]
     for term in out["forces"]:
         assert out["forces"][term].shape == out["torques"][term].shape == (n, N, 3)
     attrs = out["attrs"]
-    assert (
-        attrs["status"] == "successful"
-        and attrs["dtype"] == "float64"
-        and attrs["model"] == "flexible"
-    )
+    assert attrs["status"] == "successful" and attrs["dtype"] == "float64" and attrs["model"] == "flexible"
     assert scene_from_toml(attrs["scene"]).physics_differences(result.scene) == []
     assert set(attrs["versions"]) >= {
         "jaxfiber",
@@ -80,9 +72,7 @@ def test_run_writes_every_dataset_with_units_and_metadata(tiny_run):
         "h5py",
         "numpy",
     }
-    assert (
-        attrs["units"]["positions"] == "length" and attrs["units"]["torques/bend"] == "force·length"
-    )
+    assert attrs["units"]["positions"] == "length" and attrs["units"]["torques/bend"] == "force·length"
     assert attrs["units"]["time"] == "time" and attrs["units"]["stresslets"] == "force·length"
     assert attrs["wall_time"] > 0 and attrs["steps"] == result.steps > 0
     assert attrs["steps"] == attrs["accepted_steps"] + attrs["rejected_steps"]
@@ -112,9 +102,7 @@ def test_output_equals_the_in_memory_solution(tiny_run):
     # each row's diagnostics belong to that row's state: recompute them for rows 2…5, across a
     # segment boundary (a batch of segment size, so the compiled diagnostics are reused) ...
     rows = slice(2, 6)
-    batch = jf.FiberState(
-        jnp.asarray(out["positions"][rows]), jnp.asarray(out["orientations"][rows])
-    )
+    batch = jf.FiberState(jnp.asarray(out["positions"][rows]), jnp.asarray(out["orientations"][rows]))
     again = _diagnostics(model, batch)
     for name in (
         "velocities",
@@ -141,9 +129,7 @@ def test_output_equals_the_in_memory_solution(tiny_run):
 def test_refuses_to_overwrite_without_force(tiny_run, tmp_path):
     path = tmp_path / "exists.h5"
     path.write_bytes(b"precious")
-    with pytest.raises(
-        FileExistsError, match=r"exists.h5' already exists; pass force=True \(CLI: --force\)"
-    ):
+    with pytest.raises(FileExistsError, match=r"exists.h5' already exists; pass force=True \(CLI: --force\)"):
         jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, progress=False)
     assert path.read_bytes() == b"precious"
     result = jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, force=True, progress=False)
@@ -204,13 +190,9 @@ def test_resume_refuses_a_different_scene(tiny_run, tmp_path):
     path = tmp_path / "other.h5"
     jf.apps.run_scene(jf.scene.scene_from_dict(TINY), path, progress=False, max_segments=1)
     changed = jf.scene.scene_from_dict(tiny(flow={"rate": 2.0}))
-    with pytest.raises(
-        ValueError, match=r"Cannot resume .*flow.rate: file 1.0, given 2.0.*--force"
-    ):
+    with pytest.raises(ValueError, match=r"Cannot resume .*flow.rate: file 1.0, given 2.0.*--force"):
         jf.apps.run_scene(changed, path, resume=True, progress=False)
-    renamed = jf.scene.scene_from_dict(TINY).with_value(
-        "name", "renamed"
-    )  # name and output path are not physics
+    renamed = jf.scene.scene_from_dict(TINY).with_value("name", "renamed")  # name and output path are not physics
     assert jf.apps.run_scene(renamed, path, resume=True, progress=False).ok
 
 

@@ -55,9 +55,7 @@ def test_vec5_round_trip_and_contraction():
     S = ref.sym0(A)
     B = ref.sym0(rng.normal(size=(3, 3)))
     np.testing.assert_allclose(ref.vec5_to_tensor(ref.tensor_to_vec5(S)), S, atol=ATOL_EXACT)
-    assert ref.tensor_to_vec5(S) @ ref.tensor_to_vec5(B) == pytest.approx(
-        np.sum(S * B), abs=ATOL_EXACT
-    )
+    assert ref.tensor_to_vec5(S) @ ref.tensor_to_vec5(B) == pytest.approx(np.sum(S * B), abs=ATOL_EXACT)
 
 
 def test_grand_mobility_layout_is_bead_major_by_group():
@@ -69,12 +67,8 @@ def test_grand_mobility_layout_is_bead_major_by_group():
     assert m.shape == (11 * n, 11 * n)
     i, j = 2, 0
     blk = ref.pair_block(x[i], x[j], a, eta)
-    rows = np.r_[
-        3 * i : 3 * i + 3, 3 * n + 3 * i : 3 * n + 3 * i + 3, 6 * n + 5 * i : 6 * n + 5 * i + 5
-    ]
-    cols = np.r_[
-        3 * j : 3 * j + 3, 3 * n + 3 * j : 3 * n + 3 * j + 3, 6 * n + 5 * j : 6 * n + 5 * j + 5
-    ]
+    rows = np.r_[3 * i : 3 * i + 3, 3 * n + 3 * i : 3 * n + 3 * i + 3, 6 * n + 5 * i : 6 * n + 5 * i + 5]
+    cols = np.r_[3 * j : 3 * j + 3, 3 * n + 3 * j : 3 * n + 3 * j + 3, 6 * n + 5 * j : 6 * n + 5 * j + 5]
     np.testing.assert_allclose(m[np.ix_(rows, cols)], blk, atol=ATOL_EXACT)
     # Translational entry [3i+p, 3j+q] is the U_i <- F_j coupling.
     np.testing.assert_allclose(m[3 * i + 1, 3 * j + 2], blk[1, 2], atol=ATOL_EXACT)
@@ -85,9 +79,7 @@ def test_self_block_values():
     a, eta = 0.8, 2.0
     blk = ref.self_block(a, eta)
     expected = np.diag(
-        [1 / (6 * PI * eta * a)] * 3
-        + [1 / (8 * PI * eta * a**3)] * 3
-        + [3 / (20 * PI * eta * a**3)] * 5
+        [1 / (6 * PI * eta * a)] * 3 + [1 / (8 * PI * eta * a**3)] * 3 + [3 / (20 * PI * eta * a**3)] * 5
     )
     np.testing.assert_allclose(blk, expected, atol=ATOL_EXACT)
     np.testing.assert_allclose(
@@ -255,9 +247,7 @@ def test_single_sphere_in_pure_strain_has_einstein_stresslet():
     # Same through the rigid-body solve: [eta] = S_p:E / (2 eta E:E V_p) = 5/2.
     res = ref.rigid_body_response(x, a, eta, E, "fts")
     vp = 4 / 3 * PI * a**3
-    assert np.sum(res["stresslet"] * E) / (2 * eta * np.sum(E * E) * vp) == pytest.approx(
-        2.5, abs=1e-12
-    )
+    assert np.sum(res["stresslet"] * E) / (2 * eta * np.sum(E * E) * vp) == pytest.approx(2.5, abs=1e-12)
 
 
 def test_single_sphere_translation_and_rotation():
@@ -315,9 +305,7 @@ def test_stokes_radius_of_overlapping_doublet():
         assert radius == pytest.approx(expected, abs=tol)
 
 
-@pytest.mark.parametrize(
-    "rho, expected", [(3.0, 0.17619), (4.0, 0.07531), (6.0, 0.02261), (10.0, 0.00494)]
-)
+@pytest.mark.parametrize("rho, expected", [(3.0, 0.17619), (4.0, 0.07531), (6.0, 0.02261), (10.0, 0.00494)])
 def test_batchelor_green_relative_velocity_function(rho, expected):
     """§3.1: A(rho), two force/torque-free spheres in uniaxial extension along their line."""
     a, eta = 1.0, 1.0
@@ -329,18 +317,14 @@ def test_batchelor_green_relative_velocity_function(rho, expected):
     assert big_a == pytest.approx(expected, abs=ATOL_5DP)
 
 
-@pytest.mark.parametrize(
-    "rho, expected", [(2.0, 1.33333), (3.0, 1.15714), (4.0, 1.07113), (10.0, 1.00490)]
-)
+@pytest.mark.parametrize("rho, expected", [(2.0, 1.33333), (3.0, 1.15714), (4.0, 1.07113), (10.0, 1.00490)])
 def test_pair_stresslet_in_uniaxial_extension(rho, expected):
     a, eta = 1.0, 1.0
     E = np.diag([1.0, -0.5, -0.5])
     x = np.array([[-rho / 2, 0.0, 0.0], [rho / 2, 0.0, 0.0]])
     _, _, SH = ref.solve_mobility(x, np.zeros((2, 3)), np.zeros((2, 3)), a, eta, E, "fts")
     for i in range(2):
-        assert SH[i][0, 0] / (20 / 3 * PI * eta * a**3 * E[0, 0]) == pytest.approx(
-            expected, abs=ATOL_5DP
-        )
+        assert SH[i][0, 0] / (20 / 3 * PI * eta * a**3 * E[0, 0]) == pytest.approx(expected, abs=ATOL_5DP)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -370,9 +354,7 @@ def test_free_drain_rigid_chain_shape_factor():
     res = ref.rigid_body_response(x, a, eta, L, "free_drain")
     _, om_inf = ref.strain_rate_and_vorticity(L)
     b = (n**2 - 1) / (n**2 + 3)
-    np.testing.assert_allclose(
-        res["angular_velocity"] - om_inf, [0, 0, b * gamma_dot / 2], atol=ATOL_EXACT
-    )
+    np.testing.assert_allclose(res["angular_velocity"] - om_inf, [0, 0, b * gamma_dot / 2], atol=ATOL_EXACT)
     np.testing.assert_allclose(res["velocity"], 0.0, atol=ATOL_EXACT)
     r_e = np.sqrt((1 + b) / (1 - b))
     assert r_e == pytest.approx(7.1063, abs=ATOL_4DP)

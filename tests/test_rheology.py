@@ -14,10 +14,10 @@ import pytest
 import jaxfiber as jf
 from jaxfiber import analysis as rh
 from jaxfiber.apps import _study as st
-from jaxfiber.dynamics._build import rigid_fiber
 from jaxfiber.cli._main import main
-from jaxfiber.geometry._states import RigidState
+from jaxfiber.dynamics._build import rigid_fiber
 from jaxfiber.geometry._shapes import straight_positions
+from jaxfiber.geometry._states import RigidState
 from jaxfiber.integrate._simulate import result_message, simulate
 
 A = 1.0

@@ -14,9 +14,9 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber.dynamics._build import rigid_fiber
-from jaxfiber.geometry._states import RigidState
-from jaxfiber.geometry._shapes import helix_positions
 from jaxfiber.geometry._quaternion import from_rotation_vector
+from jaxfiber.geometry._shapes import helix_positions
+from jaxfiber.geometry._states import RigidState
 
 A = 0.8
 ETA = 1.7
@@ -100,7 +100,9 @@ def test_direct_path_flag_and_scene_default():
     model = direct.with_body_response()
     assert model.body_response.bead_forces.shape == (11, 7, 3)
     scene_model, _, _, _ = jf.scene.build(
-        jf.scene.scene_from_dict({"fiber": {"model": "rigid", "n_beads": 4}, "time": {"duration": 1.0, "save_interval": 0.5}})
+        jf.scene.scene_from_dict(
+            {"fiber": {"model": "rigid", "n_beads": 4}, "time": {"duration": 1.0, "save_interval": 0.5}}
+        )
     )
     assert isinstance(scene_model, jf.RigidFiber) and scene_model.body_response is not None
 

@@ -11,9 +11,9 @@ from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
 from jaxfiber.geometry._states import FiberState
-from jaxfiber.scene._scene import BUNDLED_SCENES, scene_from_toml
 from jaxfiber.scene._build import _qmatrix
 from jaxfiber.scene._keys import SCENE_KEYS, keys_table
+from jaxfiber.scene._scene import BUNDLED_SCENES, scene_from_toml
 
 EXACT = 1e-12
 
@@ -159,7 +159,7 @@ def _without(d, section, key):
         ),
         (
             tiny(fiber={"youngs_modulus": None, "stretch_stiffness": 1.0, "bend_stiffness": 1.0}),
-            r"effects.torsion is on, so the scene needs .*`fiber.twist_stiffness`",
+            r"effects.twist is on, so the scene needs .*`fiber.twist_stiffness`",
         ),
         (
             tiny(
@@ -171,7 +171,7 @@ def _without(d, section, key):
                 },
                 effects={"torsion": False},
             ),
-            r"`fiber.twist_stiffness` is given but effects.torsion = false",
+            r"`fiber.twist_stiffness` is given but effects.twist = false",
         ),
         (
             tiny(integrator={"solver": "euler"}),
@@ -242,9 +242,7 @@ def test_inconsistent_options_are_rejected(d, pattern):
 
 
 def test_missing_stiffness_for_flexible_fiber_is_explained():
-    with pytest.raises(
-        ValueError, match="effects.stretch is on, so the scene needs fiber.youngs_modulus"
-    ):
+    with pytest.raises(ValueError, match="effects.stretch is on, so the scene needs fiber.youngs_modulus"):
         jf.scene.scene_from_dict(_without(TINY, "fiber", "youngs_modulus"))
 
 
@@ -284,9 +282,7 @@ def test_default_scene_builds_the_documented_fiber():
     assert isinstance(model, jf.FlexibleFiber) and isinstance(y0, FiberState)
     assert y0.positions.shape == (10, 3) and y0.orientations.shape == (10, 4)
     assert [e.name for e in model.energies] == ["stretch", "bend", "twist"]
-    assert (
-        model.non_slip is not None and type(model.hydrodynamics).__name__ == "ForceTorqueStresslet"
-    )
+    assert model.non_slip is not None and type(model.hydrodynamics).__name__ == "ForceTorqueStresslet"
     r = np.asarray(y0.positions[-1] - y0.positions[0])
     assert math.atan2(r[1], r[0]) == pytest.approx(0.3, abs=EXACT) and abs(r[2]) < EXACT
     assert np.linalg.norm(r) == pytest.approx(18.0, rel=EXACT)  # 9 bonds of 2a, touching beads
@@ -353,18 +349,14 @@ def test_effects_that_are_off_are_absent_from_the_model():
     assert [e.name for e in model.energies] == ["stretch", "bend", "body_force"]
     assert model.non_slip is None and model.flow is None
     ev = jf.scene.build(
-        jf.scene.scene_from_dict(
-            tiny(effects={"excluded_volume": True, "excluded_volume_stiffness": 7.0})
-        )
+        jf.scene.scene_from_dict(tiny(effects={"excluded_volume": True, "excluded_volume_stiffness": 7.0}))
     )[0]
     assert [e.name for e in ev.energies][-1] == "excluded_volume"
 
 
 @pytest.mark.parametrize("rest", ["straight", "helix"])
 def test_initial_placement_rotates_positions_and_frames_together(rest):
-    helix = (
-        {"rest_shape": "helix", "helix_radius": 1.5, "helix_pitch": 8.0} if rest == "helix" else {}
-    )
+    helix = {"rest_shape": "helix", "helix_radius": 1.5, "helix_pitch": 8.0} if rest == "helix" else {}
     d = np.array([1.0, 2.0, 2.0]) / 3
     base = tiny(fiber={"n_beads": 5, **helix})
     placed = tiny(
@@ -393,9 +385,7 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
     # frames turned with the shape: body-frame bond vectors are the same before and after
     def body_bonds(y):
         b = np.diff(np.asarray(y.positions), axis=0)
-        return np.stack(
-            [_qmatrix(q).T @ v for q, v in zip(np.asarray(y.orientations), b, strict=False)]
-        )
+        return np.stack([_qmatrix(q).T @ v for q, v in zip(np.asarray(y.orientations), b, strict=False)])
 
     assert np.allclose(body_bonds(y0), body_bonds(y1), atol=1e-12)
 

@@ -145,7 +145,7 @@ def test_zip_grid_pairs_values(chunked):
     ("vary", "match"),
     [
         ({"fiber.n_beads": [4, 5]}, "Varying `fiber.n_beads`"),
-        ({"effects.torsion": [True, False]}, "Sweep member 1 .*effects.torsion"),
+        ({"effects.twist": [True, False]}, "Sweep member 1 .*effects.twist"),
         ({"integrator.rtol": [1e-6, 1e-7]}, "Varying `integrator.rtol`.*integrator settings"),
         ({"hydrodynamics.level": ["free_drain", "ft"]}, "Varying `hydrodynamics.level`"),
         ({"fiber.bend_stifness": [1.0]}, "Did you mean 'fiber.bend_stiffness'"),

@@ -12,13 +12,13 @@ from ._kinematics import (
     rotation_angle as rotation_angle,
     rotation_period as rotation_period,
 )
-from ._rigid_orbit import rigid_in_plane_orbit as rigid_in_plane_orbit
 from ._orbit_class import (
     ORBIT_CLASSES as ORBIT_CLASSES,
     classify_measures as classify_measures,
     classify_orbit as classify_orbit,
     shape_measures as shape_measures,
 )
+from ._rigid_orbit import rigid_in_plane_orbit as rigid_in_plane_orbit
 from ._shapes import end_to_end_distance as end_to_end_distance, mean_curvature as mean_curvature
 from ._stress import (
     intrinsic_quantities as intrinsic_quantities,

@@ -6,11 +6,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-
 # ----------------------------------------------------------------------------------------------------------
 # Stress
-
-
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -187,5 +184,3 @@ def free_drain_tumbling_viscosity(n_beads, einstein=True):
     with np.errstate(invalid="ignore", divide="ignore"):
         s2 = np.where(b > 0, q * (1 - q) / np.where(b > 0, b, 1.0) ** 2, 0.5)
     return (2.5 if einstein else 0.0) + 0.375 * (n**2 - 1) * ((1 - b) * (1 - s2) + s2)
-
-

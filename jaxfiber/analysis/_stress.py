@@ -36,8 +36,6 @@ from ._kinematics import period_average, rotation_angle, rotation_period
 # Stress
 
 
-
-
 # ----------------------------------------------------------------------------------------------------------
 # Stress
 
@@ -228,5 +226,3 @@ def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
     for k, v in series.items():
         out["mean_" + k] = float(period_average(ts, np.asarray(v, float), t0, period)) if m >= 1 else float("nan")
     return out
-
-

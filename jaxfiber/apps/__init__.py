@@ -1,4 +1,4 @@
-"""Applications on top of the library and the scene layer: run a scene, fit stiffnesses, sweep, the seed study, plots."""
+"""Applications on the library and the scene layer: run a scene, fit stiffnesses, sweep, the seed study, plots."""
 
 from ._fit import FitResult as FitResult, fit as fit, load_target as load_target
 from ._plot import plot_output as plot_output

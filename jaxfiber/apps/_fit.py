@@ -46,10 +46,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ..dynamics._flexible import FlexibleFiber
-from ..analysis._shapes import end_to_end_distance, mean_curvature
-from ..integrate._simulate import ADJOINTS, simulate
 from .._misc import nearest
+from ..analysis._shapes import end_to_end_distance, mean_curvature
+from ..dynamics._flexible import FlexibleFiber
+from ..integrate._simulate import ADJOINTS, simulate
 
 PARAMETERS = {
     "stretch_stiffness": ("force/length", "k_s", "fiber.stretch_stiffness"),
@@ -73,7 +73,7 @@ _TERMS = (
     "twist",
 )  # energy-term names of the three elastic stiffnesses, in log_k order
 _TERM_OF = {"stretch_stiffness": "stretch", "bend_stiffness": "bend", "twist_stiffness": "twist"}
-_EFFECT_OF = {"stretch": "effects.stretch", "bend": "effects.bending", "twist": "effects.torsion"}
+_EFFECT_OF = {"stretch": "effects.stretch", "bend": "effects.bend", "twist": "effects.twist"}
 _STIFFNESS_KEY = {
     "stretch": "fiber.stretch_stiffness",
     "bend": "fiber.bend_stiffness",
@@ -103,9 +103,7 @@ def shape_measure(loss: str, positions):
         return end_to_end_distance(positions)
     if loss == "curvature":
         return mean_curvature(positions)
-    raise ValueError(
-        f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
-    )
+    raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
 
 
 def _loss_scale(loss: str, bead_radius):
@@ -160,9 +158,7 @@ def load_target(path) -> dict:
 
     data = read_output(path)
     if "positions" not in data:
-        raise ValueError(
-            f"Target file {os.fspath(path)!r} has no `positions` dataset (is it a `jaxfiber run` file?)."
-        )
+        raise ValueError(f"Target file {os.fspath(path)!r} has no `positions` dataset (is it a `jaxfiber run` file?).")
     return {"time": data.get("time"), "positions": data["positions"], "source": os.fspath(path)}
 
 
@@ -189,9 +185,7 @@ def prepare_target(target, loss: str, save_times, n_beads: int) -> np.ndarray:
         ValueError: wrong shape, non-finite values, or save times that differ from the simulation's.
     """
     if loss not in LOSSES:
-        raise ValueError(
-            f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
-        )
+        raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
     d = _as_target_dict(target)
     where = f" (from {d['source']!r})" if d.get("source") else ""
     keys = [k for k in ("positions", "data", loss) if d.get(k) is not None]
@@ -216,12 +210,8 @@ def prepare_target(target, loss: str, save_times, n_beads: int) -> np.ndarray:
         )
     if times is not None:
         if times.ndim != 1 or (data.ndim != 2 and times.shape[0] != data.shape[0]):
-            raise ValueError(
-                f"Target `time`{where} has shape {times.shape}, its data {data.shape}."
-            )
-        close = lambda a, b: (
-            a.shape == b.shape and np.allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, abs(b[-1])))
-        )
+            raise ValueError(f"Target `time`{where} has shape {times.shape}, its data {data.shape}.")
+        close = lambda a, b: a.shape == b.shape and np.allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, abs(b[-1])))
         if loss == "final_shape":
             ok = times.size >= 1 and close(times[-1:], save_times[-1:])
         else:
@@ -291,25 +281,20 @@ class _Problem(eqx.Module):
     target: jax.Array
     loss: str = eqx.field(static=True)
     term_indices: tuple = eqx.field(static=True)  # index in model.energies of each log_k entry
-    solve_options: tuple = eqx.field(
-        static=True
-    )  # sorted (name, value) pairs of `simulate` options
+    solve_options: tuple = eqx.field(static=True)  # sorted (name, value) pairs of `simulate` options
     adjoint: str = eqx.field(static=True)
 
     def with_log_stiffness(self, log_k):
         """The model with each elastic term's stiffness set to exp(log_k) (leaves replaced, tree unchanged)."""
         where = lambda m: tuple(m.energies[i].stiffness for i in self.term_indices)
         values = tuple(
-            jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype)
-            for j, i in enumerate(self.term_indices)
+            jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype) for j, i in enumerate(self.term_indices)
         )
         return eqx.tree_at(where, self.model, values)
 
     def loss_value(self, log_k):
         model = self.with_log_stiffness(log_k)
-        sol = simulate(
-            model, self.y0, self.save_times, adjoint=self.adjoint, **dict(self.solve_options)
-        )
+        sol = simulate(model, self.y0, self.save_times, adjoint=self.adjoint, **dict(self.solve_options))
         prediction = shape_measure(self.loss, sol.ys.positions)
         residual = prediction - self.target.astype(prediction.dtype)
         scale = _loss_scale(self.loss, model.bead_radius.astype(prediction.dtype))
@@ -347,9 +332,7 @@ def _lbfgs_step(theta, state, value, grad, problem: _Problem, matrix, offset, le
 
 def _strong(tree):
     """Every array leaf with a strong (not weak) dtype, so optimizer states keep one type (no retrace)."""
-    return jax.tree.map(
-        lambda a: jnp.asarray(a, dtype=a.dtype) if isinstance(a, jax.Array) else a, tree
-    )
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype=a.dtype) if isinstance(a, jax.Array) else a, tree)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -446,9 +429,7 @@ class _FitProgress:
             return
         frac = k / self.total if self.total else 1.0
         bar = "#" * int(round(20 * frac))
-        vals = " ".join(
-            f"{PARAMETERS[n][1]}={v:.5g}" for n, v in zip(self.names, values, strict=True)
-        )
+        vals = " ".join(f"{PARAMETERS[n][1]}={v:.5g}" for n, v in zip(self.names, values, strict=True))
         el = time.perf_counter() - self.start
         self._write(
             f"fit [{bar:-<20}] {k:>4d}/{self.total}  loss {loss:.4e}  |grad| {grad_norm:.3e}  {vals}  ({el:.0f} s)"
@@ -464,8 +445,8 @@ class _FitProgress:
 
 def _resolve_problem(scene_or_builder):
     """(model, y0, save_times, simulate kwargs, scene or None) from a Scene, a `build` tuple or a callable."""
-    from ..scene._scene import Scene
     from ..scene._build import build
+    from ..scene._scene import Scene
 
     scene = None
     obj = scene_or_builder
@@ -484,9 +465,7 @@ def _resolve_problem(scene_or_builder):
     model, y0, save_times = obj[:3]
     kwargs = dict(obj[3]) if len(obj) == 4 else {}
     if not isinstance(model, FlexibleFiber):
-        raise ValueError(
-            f"Only flexible fibers have elastic parameters to fit, got a {type(model).__name__}."
-        )
+        raise ValueError(f"Only flexible fibers have elastic parameters to fit, got a {type(model).__name__}.")
     return model, y0, np.asarray(save_times, dtype=float), kwargs, scene
 
 
@@ -513,11 +492,7 @@ def _parameter_map(names, model, scene, term_index):
         present = [t for t in sets if t in term_index]
         if not present:
             raise ValueError(_missing_term(name, sets[0], scene))
-        if (
-            scene is not None
-            and scene[PARAMETERS[name][2]] is not None
-            and scene["fiber.youngs_modulus"] is not None
-        ):
+        if scene is not None and scene[PARAMETERS[name][2]] is not None and scene["fiber.youngs_modulus"] is not None:
             value = float(scene[PARAMETERS[name][2]])
         else:  # from the stiffness it sets (bending for E: the one a bending fit is about)
             t = "bend" if "bend" in present else present[0]
@@ -533,9 +508,7 @@ def _missing_term(name, term, scene):
     effect = _EFFECT_OF[term]
     if scene is not None:
         return f"`{name}` cannot be fitted: the scene has {effect} = false, so its model has no {term} term."
-    return (
-        f"`{name}` cannot be fitted: the model has no {term} term (built with that stiffness None)."
-    )
+    return f"`{name}` cannot be fitted: the model has no {term} term (built with that stiffness None)."
 
 
 def _fitted_scene(scene, values: dict, stiffness: dict):
@@ -610,9 +583,7 @@ def fit(
             f"Unknown optimizer {optimizer!r}; choose one of {', '.join(OPTIMIZERS)}.{nearest(optimizer, OPTIMIZERS)}"
         )
     if loss not in LOSSES:
-        raise ValueError(
-            f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}"
-        )
+        raise ValueError(f"Unknown loss {loss!r}; choose one of {', '.join(LOSSES)}.{nearest(loss, LOSSES)}")
     if adjoint not in ADJOINTS:
         raise ValueError(
             f"Unknown adjoint {adjoint!r}; choose one of {', '.join(ADJOINTS)}.{nearest(adjoint, ADJOINTS)}"
@@ -700,14 +671,10 @@ def fit(
             theta, state = _adam_step(theta, state, grad, lr_arr)
             value, grad = evaluate(theta)
         else:
-            theta, state = _lbfgs_step(
-                theta, state, value, grad, problem, matrix_j, offset_j, lr_arr
-            )
+            theta, state = _lbfgs_step(theta, state, value, grad, problem, matrix_j, offset_j, lr_arr)
             value, grad = optax.tree.get(state, "value"), optax.tree.get(state, "grad")
             if not (bool(jnp.isfinite(value)) and bool(jnp.all(jnp.isfinite(grad)))):
-                value, grad = evaluate(
-                    theta
-                )  # value_and_grad_from_state's rule: recompute when not stored/finite
+                value, grad = evaluate(theta)  # value_and_grad_from_state's rule: recompute when not stored/finite
         k += 1
     if not losses:
         raise ValueError(
@@ -725,7 +692,10 @@ def fit(
     fitted_model = eqx.tree_at(
         lambda m: tuple(m.energies[i].stiffness for i in term_index.values()),
         model,
-        tuple(jnp.asarray(k, model.energies[i].stiffness.dtype) for k, i in zip(stiffness.values(), term_index.values(), strict=True)),
+        tuple(
+            jnp.asarray(k, model.energies[i].stiffness.dtype)
+            for k, i in zip(stiffness.values(), term_index.values(), strict=True)
+        ),
     )
     fitted_scene = _fitted_scene(scene, values, stiffness) if scene is not None else None
     a = float(model.bead_radius)
@@ -810,12 +780,8 @@ def trajectory_loss(
 
 def add_fit_parser(subparsers) -> None:
     """Add the `fit` subcommand to an `argparse` subparsers object."""
-    p = subparsers.add_parser(
-        "fit", help="fit stiffnesses or moduli of a scene to a target trajectory"
-    )
-    p.add_argument(
-        "scene", help="scene TOML file or bundled scene name (its values are the starting point)"
-    )
+    p = subparsers.add_parser("fit", help="fit stiffnesses or moduli of a scene to a target trajectory")
+    p.add_argument("scene", help="scene TOML file or bundled scene name (its values are the starting point)")
     p.add_argument(
         "--target",
         required=True,
@@ -827,26 +793,18 @@ def add_fit_parser(subparsers) -> None:
         help="comma-separated parameters: stretch_stiffness,bend_stiffness,twist_stiffness,"
         "youngs_modulus,shear_modulus or k_s,k_b,k_t,E,G (default: bend_stiffness)",
     )
-    p.add_argument(
-        "--loss", default="positions", choices=LOSSES, help="what to compare (default: positions)"
-    )
+    p.add_argument("--loss", default="positions", choices=LOSSES, help="what to compare (default: positions)")
     p.add_argument("--optimizer", default="adam", choices=OPTIMIZERS, help="default: adam")
-    p.add_argument(
-        "--iterations", type=int, default=100, help="most optimizer updates (default: 100)"
-    )
+    p.add_argument("--iterations", type=int, default=100, help="most optimizer updates (default: 100)")
     p.add_argument(
         "--learning-rate",
         type=float,
         default=None,
         help="adam: default 0.1 (log space); lbfgs: line search",
     )
-    p.add_argument(
-        "--tolerance", type=float, default=1e-6, help="convergence tolerance (default: 1e-6)"
-    )
+    p.add_argument("--tolerance", type=float, default=1e-6, help="convergence tolerance (default: 1e-6)")
     p.add_argument("--adjoint", default="recursive_checkpoint", choices=tuple(ADJOINTS))
-    p.add_argument(
-        "-o", "--output", default="fit.h5", help="HDF5 file for the fit history (default: fit.h5)"
-    )
+    p.add_argument("-o", "--output", default="fit.h5", help="HDF5 file for the fit history (default: fit.h5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines and no summary")
 
@@ -856,9 +814,7 @@ def run_fit_command(args) -> int:
     from ..scene._scene import load_scene
 
     if os.path.exists(args.output) and not args.force:
-        raise FileExistsError(
-            f"Output file {args.output!r} already exists; pass --force to overwrite it."
-        )
+        raise FileExistsError(f"Output file {args.output!r} already exists; pass --force to overwrite it.")
     scene = load_scene(args.scene)
     result = fit(
         scene,

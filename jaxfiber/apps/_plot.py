@@ -38,15 +38,11 @@ def plot_output(path, out_png, *, snapshots: int = N_SNAPSHOTS, dpi: int = 130) 
     data = read_output(path)
     attrs = data["attrs"]
     if "scene" not in attrs:
-        raise ValueError(
-            f"{os.fspath(path)!r} is not a jaxfiber trajectory file (it has no `scene` attribute)."
-        )
+        raise ValueError(f"{os.fspath(path)!r} is not a jaxfiber trajectory file (it has no `scene` attribute).")
     scene = scene_from_toml(attrs["scene"])
     t, x = data.get("time"), data.get("positions")
     if t is None or len(t) == 0:
-        raise ValueError(
-            f"{os.fspath(path)!r} holds no saved states to plot (status: {attrs.get('status')})."
-        )
+        raise ValueError(f"{os.fspath(path)!r} holds no saved states to plot (status: {attrs.get('status')}).")
     a = scene["fiber.bead_radius"]
     n_beads = x.shape[1]
     rate = scene["flow.rate"]
@@ -70,11 +66,7 @@ def plot_output(path, out_png, *, snapshots: int = N_SNAPSHOTS, dpi: int = 130) 
         c = cmap(norm(strain[i]))
         beads = [Circle((px, py), a) for px, py in x[i, :, :2]]
         thick = show_bent and i == bent
-        edge = (
-            dict(edgecolor="crimson", linewidth=1.4)
-            if thick
-            else dict(edgecolor="black", linewidth=0.4)
-        )
+        edge = dict(edgecolor="crimson", linewidth=1.4) if thick else dict(edgecolor="black", linewidth=0.4)
         left.add_collection(PatchCollection(beads, facecolor=c, alpha=0.75, **edge))
         left.plot(x[i, :, 0], x[i, :, 1], color="black", linewidth=0.5, alpha=0.6)
     if show_bent:
@@ -103,12 +95,8 @@ def plot_output(path, out_png, *, snapshots: int = N_SNAPSHOTS, dpi: int = 130) 
         if span < 0.1:  # a fiber that does not turn: show ±0.05π, not round-off
             right.set_ylim(mid - 0.06, mid + 0.06)
         right.plot(strain, phi / np.pi, color="tab:blue", linewidth=1.6)
-        right.scatter(
-            strain[picks], phi[picks] / np.pi, c=strain[picks], cmap=cmap, norm=norm, zorder=3, s=22
-        )
-        right.set_ylabel(
-            "orientation  φ / π  of the end-to-end vector in x–y  (solid)", color="tab:blue"
-        )
+        right.scatter(strain[picks], phi[picks] / np.pi, c=strain[picks], cmap=cmap, norm=norm, zorder=3, s=22)
+        right.set_ylabel("orientation  φ / π  of the end-to-end vector in x–y  (solid)", color="tab:blue")
         right.tick_params(axis="y", colors="tab:blue")
         twin = right.twinx()
         twin.plot(strain, ratio, color="tab:red", linewidth=1.2, linestyle="--")
@@ -130,8 +118,7 @@ def plot_output(path, out_png, *, snapshots: int = N_SNAPSHOTS, dpi: int = 130) 
     status = attrs.get("status", "")
     fig.suptitle(
         f"{scene.name}: {scene['fiber.model']} fiber, N = {n_beads}, "
-        f"{scene['hydrodynamics.level']}, {scene['flow.type']}"
-        + ("" if status == "successful" else f"  [{status}]")
+        f"{scene['hydrodynamics.level']}, {scene['flow.type']}" + ("" if status == "successful" else f"  [{status}]")
     )
     fig.savefig(out_png, dpi=dpi)
     return out_png

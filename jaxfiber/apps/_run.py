@@ -21,15 +21,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry._states import FiberState, RigidState
-from ..dynamics._rigid import RigidFiber
-from ..integrate._simulate import last_finite_index, result_message, simulate
-from ..io._files import TrajectoryFile, package_versions
 from ..analysis._kinematics import aspect_ratio_from_period, orbit_constant
 from ..analysis._orbit_class import classify_orbit
 from ..analysis._stress import continued_angle, period_summary, saved_rheology_rows
-from ..scene._scene import Scene, scene_from_toml
+from ..dynamics._rigid import RigidFiber
+from ..geometry._states import FiberState, RigidState
+from ..integrate._simulate import last_finite_index, result_message, simulate
+from ..io._files import TrajectoryFile, package_versions
 from ..scene._build import build
+from ..scene._scene import Scene, scene_from_toml
 
 UNITS = {
     "time": "time",

@@ -34,9 +34,9 @@ import numpy as np
 
 from .. import analysis as rh
 from ..dynamics._build import flexible_fiber, psm_stiffness
-from ..geometry._states import FiberState
-from ..geometry._shapes import frames_along_bonds, straight_positions
 from ..flow import simple_shear
+from ..geometry._shapes import frames_along_bonds, straight_positions
+from ..geometry._states import FiberState
 from ..integrate._simulate import result_message, simulate
 
 BEAD_RADIUS = 1.0

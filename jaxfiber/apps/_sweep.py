@@ -35,12 +35,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._misc import nearest
 from ..dynamics._rigid import RigidFiber
 from ..integrate._simulate import MESSAGES, result_message, simulate
-from .._misc import nearest
-from ..scene._scene import Scene, scene_from_dict
 from ..scene._build import build
 from ..scene._keys import SCENE_KEYS
+from ..scene._scene import Scene, scene_from_dict
 
 SWEEP_ALIASES = {
     "fiber.initial.angle": "rad; the fiber axis at this angle from e_x in the x–y plane: "
@@ -328,7 +328,8 @@ class SweepResult:
     """What a sweep computed. Member i of an outer grid sits at `np.unravel_index(i, shape)`.
 
     Attributes:
-        scene: the base scene. keys: the varied keys, in grid order. grid: `"outer"` or `"zip"`. shape: grid shape (`(M,)` for zip).
+        scene: the base scene. keys: the varied keys, in grid order. grid: `"outer"` or `"zip"`.
+        shape: grid shape (`(M,)` for zip).
         values: key → `(M,)` (or `(M, 3)`) value of every member (the coordinates).
         grid_values: key → the listed values.
         scenes: the M member scenes.

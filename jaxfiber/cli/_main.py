@@ -83,8 +83,8 @@ def _plot(args) -> int:
 
 
 def _scene(args) -> int:
-    from ..scene._scene import BUNDLED_SCENES, default_scene
     from ..scene._keys import keys_table
+    from ..scene._scene import BUNDLED_SCENES, default_scene
 
     if args.show_default:
         print(default_scene().to_toml(), end="")

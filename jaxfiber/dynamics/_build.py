@@ -5,14 +5,14 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..energy._elastic import Bending, Stretching, Torsion
+from ..energy._elastic import Bend, Stretch, Twist
 from ..energy._external import BodyForce, ExcludedVolume
-from ..geometry._states import FiberState, RigidState
-from ._flexible import FlexibleFiber
 from ..forces._non_slip import NonSlip, non_slip_tangents
-from ._rigid import RigidFiber
 from ..geometry._shapes import frames_along_bonds, rest_rotations
+from ..geometry._states import FiberState, RigidState
 from ..hydro._api import as_hydrodynamics
+from ._flexible import FlexibleFiber
+from ._rigid import RigidFiber
 
 
 def psm_stiffness(youngs_modulus, shear_modulus, bead_radius):
@@ -59,11 +59,11 @@ def flexible_fiber(
     arr = lambda v: jnp.asarray(v, dtype=dtype)
     terms = []
     if stretch_stiffness is not None:
-        terms.append(Stretching(arr(stretch_stiffness), arr(bond)))
+        terms.append(Stretch(arr(stretch_stiffness), arr(bond)))
     if bend_stiffness is not None:
-        terms.append(Bending(arr(bend_stiffness), arr(q0)))
+        terms.append(Bend(arr(bend_stiffness), arr(q0)))
     if twist_stiffness is not None:
-        terms.append(Torsion(arr(twist_stiffness), arr(q0)))
+        terms.append(Twist(arr(twist_stiffness), arr(q0)))
     if excluded_volume_stiffness is not None:
         terms.append(ExcludedVolume(arr(excluded_volume_stiffness), arr(2 * bead_radius), n_beads=n))
     if body_force is not None:

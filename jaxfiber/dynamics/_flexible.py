@@ -1,7 +1,7 @@
 r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
 
 **Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
-body to lab frame. Energy terms (`Stretching`, `Bending`, `Torsion`, `ExcludedVolume`, `BodyForce`) give bead forces
+body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`) give bead forces
 $F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
 lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
 
@@ -29,13 +29,10 @@ from jaxtyping import Array
 
 from ..energy._base import AbstractEnergy
 from ..flow import LinearFlow, quiescent
-from ..hydro._levels import AbstractHydrodynamics
-from ..hydro._levels import spd_solve
-from ..geometry._quaternion import multiply, normalize
 from ..forces import NonSlip, generalized_forces
+from ..geometry._quaternion import multiply, normalize
 from ..geometry._states import FiberState
-
-
+from ..hydro._levels import AbstractHydrodynamics, spd_solve
 
 
 class BeadDynamics(eqx.Module):
@@ -131,4 +128,3 @@ class FlexibleFiber(eqx.Module):
         d = self.dynamics(state)
         omega = jnp.concatenate([jnp.zeros_like(d.angular_velocities[:, :1]), d.angular_velocities], -1)
         return FiberState(d.velocities, 0.5 * multiply(omega, state.orientations))
-

@@ -7,13 +7,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..flow import LinearFlow, quiescent
-from ..hydro._levels import AbstractHydrodynamics
-from ..hydro._body_frame import BodyFrameResponse, body_frame_response
-from ..hydro._levels import RigidBodyResult
 from ..geometry._quaternion import multiply, normalize, rotate, to_matrix
 from ..geometry._states import RigidState
-
-
+from ..hydro._body_frame import BodyFrameResponse, body_frame_response
+from ..hydro._levels import AbstractHydrodynamics, RigidBodyResult
 
 
 class RigidFiber(eqx.Module):

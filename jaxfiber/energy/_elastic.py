@@ -29,7 +29,7 @@ from ..geometry._quaternion import conjugate, multiply, to_rotation_vector
 from ._base import AbstractEnergy, scalar_param
 
 
-def stretching_energy(positions, stiffness, rest_length):
+def stretch_energy(positions, stiffness, rest_length):
     """$\\sum_b \\tfrac12 k_s(|x_{b+1} - x_b| - r_0)^2$; `rest_length` scalar or `(N-1,)`."""
     r = positions[1:] - positions[:-1]
     length = jnp.sqrt(jnp.sum(r * r, axis=-1))
@@ -42,19 +42,19 @@ def bond_deviation(orientations, rest_rotations):
     return to_rotation_vector(multiply(conjugate(rest_rotations), rel))
 
 
-def bending_energy(orientations, stiffness, rest_rotations):
+def bend_energy(orientations, stiffness, rest_rotations):
     """$\\sum_b \\tfrac12 k_b |\\theta_b - \\theta_{b0}|^2$ (perpendicular part of the bond deviation)."""
     phi = bond_deviation(orientations, rest_rotations)
     return 0.5 * jnp.sum(stiffness * (phi[:, 0] ** 2 + phi[:, 1] ** 2))
 
 
-def torsion_energy(orientations, stiffness, rest_rotations):
+def twist_energy(orientations, stiffness, rest_rotations):
     """$\\sum_b \\tfrac12 k_t (\\theta_t - \\theta_{t0})^2$ (tangential part of the bond deviation)."""
     phi = bond_deviation(orientations, rest_rotations)
     return 0.5 * jnp.sum(stiffness * phi[:, 2] ** 2)
 
 
-class Stretching(AbstractEnergy):
+class Stretch(AbstractEnergy):
     """Bond stretching. `stiffness` $k_s$ (force/length), `rest_length` $r_0$ (length, scalar or per bond)."""
 
     name: ClassVar[str] = "stretch"
@@ -62,10 +62,10 @@ class Stretching(AbstractEnergy):
     rest_length: Array = eqx.field(converter=lambda v: scalar_param(v, "rest_length", "length"))
 
     def __call__(self, positions, orientations):
-        return stretching_energy(positions, self.stiffness, self.rest_length)
+        return stretch_energy(positions, self.stiffness, self.rest_length)
 
 
-class Bending(AbstractEnergy):
+class Bend(AbstractEnergy):
     """Bond bending. `stiffness` $k_b$ (force·length/rad²); `rest_rotations` `(N-1, 4)` quaternions."""
 
     name: ClassVar[str] = "bend"
@@ -73,10 +73,10 @@ class Bending(AbstractEnergy):
     rest_rotations: Array
 
     def __call__(self, positions, orientations):
-        return bending_energy(orientations, self.stiffness, self.rest_rotations)
+        return bend_energy(orientations, self.stiffness, self.rest_rotations)
 
 
-class Torsion(AbstractEnergy):
+class Twist(AbstractEnergy):
     """Bond torsion. `stiffness` $k_t$ (force·length/rad²); `rest_rotations` `(N-1, 4)` quaternions."""
 
     name: ClassVar[str] = "twist"
@@ -84,4 +84,4 @@ class Torsion(AbstractEnergy):
     rest_rotations: Array
 
     def __call__(self, positions, orientations):
-        return torsion_energy(orientations, self.stiffness, self.rest_rotations)
+        return twist_energy(orientations, self.stiffness, self.rest_rotations)

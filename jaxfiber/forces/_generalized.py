@@ -1,4 +1,4 @@
-"""Generalized forces: bead forces and torques of an energy, by `jax.grad` along positions and infinitesimal rotations."""
+"""Generalized forces: bead forces and torques of an energy by `jax.grad` (positions, infinitesimal rotations)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,6 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry._quaternion import multiply
-
-
 
 
 def rotated(phi, q):
@@ -32,4 +30,3 @@ def generalized_forces(energy_fn, positions, orientations):
 
     gx, gphi = jax.grad(u, argnums=(0, 1))(positions, jnp.zeros_like(positions))
     return -gx, -gphi
-

@@ -1,7 +1,7 @@
 r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
 
 **Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
-body to lab frame. Energy terms (`Stretching`, `Bending`, `Torsion`, `ExcludedVolume`, `BodyForce`) give bead forces
+body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`) give bead forces
 $F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
 lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
 
@@ -30,10 +30,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry._quaternion import conjugate, multiply, normalize, rotate
-from ._generalized import rotated
 from ..geometry._shapes import frame_along
-
-
+from ._generalized import rotated
 
 
 def _sqrt_quaternion(q):
@@ -103,7 +101,6 @@ class NonSlip(eqx.Module):
         jx = jnp.einsum("bkc,bn->bknc", jx0, left) + jnp.einsum("bkc,bn->bknc", jx1, right)
         jp = jnp.einsum("bkc,bn->bknc", jp0, left) + jnp.einsum("bkc,bn->bknc", jp1, right)
         return g.reshape(-1), jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
-
 
 
 def non_slip_tangents(positions, orientations):

@@ -8,8 +8,6 @@ import numpy as np
 from ._quaternion import conjugate, from_matrix, multiply
 
 
-
-
 def frame_along(direction):
     """A rotation matrix whose third column is `direction` (unit)."""
     d = np.asarray(direction, float)
@@ -79,4 +77,3 @@ def rest_rotations(orientations):
     q = np.asarray(orientations, float)
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     return np.asarray(multiply(conjugate(jnp.asarray(q[:-1])), jnp.asarray(q[1:])))
-

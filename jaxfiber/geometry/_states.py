@@ -6,9 +6,6 @@ import equinox as eqx
 from jaxtyping import Array, Float
 
 
-
-
-
 class FiberState(eqx.Module):
     """Flexible-fiber state: `positions` (N, 3) length, `orientations` (N, 4) unit quaternions (w, x, y, z)."""
 
@@ -21,4 +18,3 @@ class RigidState(eqx.Module):
 
     center: Float[Array, " 3"]
     orientation: Float[Array, " 4"]
-

@@ -1,7 +1,18 @@
 """Hydrodynamics: free drain, FT (6N) and FTS (11N) bead mobilities, rigid bodies."""
 
-from ._api import as_hydrodynamics as as_hydrodynamics, rigid_body_response as rigid_body_response, solve_mobility as solve_mobility
+from ._api import (
+    as_hydrodynamics as as_hydrodynamics,
+    rigid_body_response as rigid_body_response,
+    solve_mobility as solve_mobility,
+)
 from ._assembly import ft_matrix as ft_matrix, fts_matrix as fts_matrix
 from ._basis import from_five as from_five, to_five as to_five
 from ._body_frame import BodyFrameResponse as BodyFrameResponse, body_frame_response as body_frame_response
-from ._levels import AbstractHydrodynamics as AbstractHydrodynamics, ForceTorque as ForceTorque, ForceTorqueStresslet as ForceTorqueStresslet, FreeDrain as FreeDrain, MobilityResult as MobilityResult, RigidBodyResult as RigidBodyResult
+from ._levels import (
+    AbstractHydrodynamics as AbstractHydrodynamics,
+    ForceTorque as ForceTorque,
+    ForceTorqueStresslet as ForceTorqueStresslet,
+    FreeDrain as FreeDrain,
+    MobilityResult as MobilityResult,
+    RigidBodyResult as RigidBodyResult,
+)

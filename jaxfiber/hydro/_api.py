@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from ..flow import LinearFlow, as_flow
 from .._misc import check_positive_scalar, check_value, float_dtype, nearest
+from ..flow import LinearFlow, as_flow
 from ._levels import LEVELS, AbstractHydrodynamics, MobilityResult, RigidBodyResult
 
 
@@ -48,9 +48,7 @@ def _check_vectors(values, name, n, dtype, unit):
         return jnp.zeros((n, 3), dtype)
     v = jnp.asarray(values, dtype=dtype)
     if v.shape != (n, 3):
-        raise ValueError(
-            f"`{name}` must have shape ({n}, 3) to match `positions` ({unit}), got {v.shape}."
-        )
+        raise ValueError(f"`{name}` must have shape ({n}, 3) to match `positions` ({unit}), got {v.shape}.")
     return check_value(v, lambda a: ~jnp.isfinite(a), f"`{name}` must be finite ({unit}).")
 
 

@@ -25,7 +25,16 @@ from jaxtyping import Array, Float
 
 from ..flow import LinearFlow
 from . import _linalg
-from ._assembly import field_matvec, ft_apply_all, ft_matrix, fts_apply_all, fts_blocks, fts_blocks_from_fields, fts_matrix, pair_fields
+from ._assembly import (
+    field_matvec,
+    ft_apply_all,
+    ft_matrix,
+    fts_apply_all,
+    fts_blocks,
+    fts_blocks_from_fields,
+    fts_matrix,
+    pair_fields,
+)
 from ._basis import from_five, to_five
 from ._linalg import cho_solve as cho_solve
 from ._pair import fts_fields

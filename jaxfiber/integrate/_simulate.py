@@ -77,8 +77,8 @@ def make_solver(name: str, rtol: float = 1e-6, atol: float = 1e-8):
     (measured: 1639 steps, 882 rejected, vs 35 steps, 5 rejected, for k_s a²/k_b = 1e4 over 2 time units). Its
     linear solves are `_hydro._linalg.LoopBatchedLU` (LU that loops over a vmapped batch on CPU, see there).
     """
-    from ..hydro._linalg import LoopBatchedLU
     from .._misc import nearest
+    from ..hydro._linalg import LoopBatchedLU
 
     if name not in SOLVERS:
         raise ValueError(f"Unknown solver {name!r}; choose one of {sorted(SOLVERS)}.{nearest(name, SOLVERS)}")

@@ -164,9 +164,7 @@ def build(scene):
             twist_stiffness=kt,
             non_slip=v["effects.non_slip"],
             non_slip_relaxation_rate=v["effects.non_slip_relaxation_rate"],
-            excluded_volume_stiffness=v["effects.excluded_volume_stiffness"]
-            if v["effects.excluded_volume"]
-            else None,
+            excluded_volume_stiffness=v["effects.excluded_volume_stiffness"] if v["effects.excluded_volume"] else None,
             **common,
         )
         x, q = np.asarray(rest.positions, float), np.asarray(rest.orientations, float)

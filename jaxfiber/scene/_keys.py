@@ -9,8 +9,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ..integrate._simulate import SOLVERS
 from .._misc import nearest
+from ..integrate._simulate import SOLVERS
 
 FLOW_TYPES = (
     "simple_shear",
@@ -22,10 +22,15 @@ FLOW_TYPES = (
 FLOWS_WITH_RATE = ("simple_shear", "planar_extension", "uniaxial_extension")
 ELASTIC_KEYS = (
     ("effects.stretch", "fiber.stretch_stiffness"),
-    ("effects.bending", "fiber.bend_stiffness"),
-    ("effects.torsion", "fiber.twist_stiffness"),
+    ("effects.bend", "fiber.bend_stiffness"),
+    ("effects.twist", "fiber.twist_stiffness"),
 )
 """Each elastic effect and the stiffness that sets it when the moduli are not given."""
+
+RENAMED_KEYS = {"effects.bending": "effects.bend", "effects.torsion": "effects.twist"}
+"""Old scene keys still accepted (with a `DeprecationWarning`) → their names now: one vocabulary per elastic term
+(class `Stretch`/`Bend`/`Twist`, term and dataset `stretch`/`bend`/`twist`, key `effects.<term>`,
+parameter `<term>_stiffness`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,14 +77,10 @@ _POS = dict(minimum=0.0, exclusive=True)
 _NONNEG = dict(minimum=0.0)
 
 SCENE_KEYS: dict[str, Key] = {
-    "name": Key(
-        "str", "-", "Scene name shown in summaries (default: the file name without .toml)."
-    ),
+    "name": Key("str", "-", "Scene name shown in summaries (default: the file name without .toml)."),
     # --- the fiber
     # ------------------------------------------------------------------------------------------
-    "fiber.model": Key(
-        "choice", "-", "Flexible bead chain or rigid body.", "flexible", ("flexible", "rigid")
-    ),
+    "fiber.model": Key("choice", "-", "Flexible bead chain or rigid body.", "flexible", ("flexible", "rigid")),
     "fiber.n_beads": Key("int", "-", "Number of beads N.", 10, minimum=1),
     "fiber.bead_radius": Key("float", "length", "Bead radius a.", 1.0, **_POS),
     "fiber.gap": Key(
@@ -96,35 +97,23 @@ SCENE_KEYS: dict[str, Key] = {
         "Give the moduli or the stiffnesses, not both.",
         **_POS,
     ),
-    "fiber.shear_modulus": Key(
-        "float", "force/length²", "Shear modulus G (default E/2.6, Poisson ratio 0.3).", **_POS
-    ),
-    "fiber.stretch_stiffness": Key(
-        "float", "force/length", "Bond stretching stiffness k_s.", **_POS
-    ),
+    "fiber.shear_modulus": Key("float", "force/length²", "Shear modulus G (default E/2.6, Poisson ratio 0.3).", **_POS),
+    "fiber.stretch_stiffness": Key("float", "force/length", "Bond stretching stiffness k_s.", **_POS),
     "fiber.bend_stiffness": Key("float", "force·length", "Bending stiffness k_b.", **_POS),
     "fiber.twist_stiffness": Key("float", "force·length", "Twisting stiffness k_t.", **_POS),
     "fiber.rest_shape": Key("choice", "-", "Stress-free shape.", "straight", ("straight", "helix")),
-    "fiber.helix_radius": Key(
-        "float", "length", "Helix radius (rest_shape = 'helix' only).", **_POS
-    ),
-    "fiber.helix_pitch": Key(
-        "float", "length", "Helix pitch, rise per turn (rest_shape = 'helix' only).", **_POS
-    ),
+    "fiber.helix_radius": Key("float", "length", "Helix radius (rest_shape = 'helix' only).", **_POS),
+    "fiber.helix_pitch": Key("float", "length", "Helix pitch, rise per turn (rest_shape = 'helix' only).", **_POS),
     # --- where the fiber starts
     # -----------------------------------------------------------------------------
-    "fiber.initial.center": Key(
-        "vec3", "length", "Centre (mean bead position) at t = 0.", (0.0, 0.0, 0.0)
-    ),
+    "fiber.initial.center": Key("vec3", "length", "Centre (mean bead position) at t = 0.", (0.0, 0.0, 0.0)),
     "fiber.initial.direction": Key(
         "vec3",
         "-",
         "Direction the fiber axis points along (normalised; helix: its axis).",
         (1.0, 0.0, 0.0),
     ),
-    "fiber.initial.rotation_angle": Key(
-        "float", "rad", "Rotation of the fiber about `direction`.", 0.0
-    ),
+    "fiber.initial.rotation_angle": Key("float", "rad", "Rotation of the fiber about `direction`.", 0.0),
     "fiber.initial.bend_curvature": Key(
         "float",
         "1/length",
@@ -143,9 +132,7 @@ SCENE_KEYS: dict[str, Key] = {
         "Simple shear u = rate·y·e_x; planar u = rate·(x, −y, 0); uniaxial "
         "u = rate·(x, −y/2, −z/2).",
     ),
-    "flow.velocity_gradient": Key(
-        "mat3", "1/time", "L_ij = ∂u_i/∂x_j, traceless (type = 'velocity_gradient' only)."
-    ),
+    "flow.velocity_gradient": Key("mat3", "1/time", "L_ij = ∂u_i/∂x_j, traceless (type = 'velocity_gradient' only)."),
     "hydrodynamics.level": Key(
         "choice",
         "-",
@@ -156,23 +143,17 @@ SCENE_KEYS: dict[str, Key] = {
     # --- which physical effects are on (off = absent from the compiled program)
     # -----------------------------
     "effects.stretch": Key("bool", "-", "Bond stretching (flexible).", True),
-    "effects.bending": Key("bool", "-", "Bending (flexible).", True),
-    "effects.torsion": Key("bool", "-", "Torsion (flexible).", True),
-    "effects.non_slip": Key(
-        "bool", "-", "Exact non-slip constraint between neighbours (flexible).", True
-    ),
-    "effects.excluded_volume": Key(
-        "bool", "-", "Soft repulsion of non-neighbours closer than 2a (flexible).", False
-    ),
+    "effects.bend": Key("bool", "-", "Bending energy (the `Bend` term, flexible).", True),
+    "effects.twist": Key("bool", "-", "Twisting energy (the `Twist` term, flexible).", True),
+    "effects.non_slip": Key("bool", "-", "Exact non-slip constraint between neighbours (flexible).", True),
+    "effects.excluded_volume": Key("bool", "-", "Soft repulsion of non-neighbours closer than 2a (flexible).", False),
     "effects.excluded_volume_stiffness": Key(
         "float",
         "force/length",
         "Excluded-volume stiffness (required when excluded_volume is on).",
         **_POS,
     ),
-    "effects.body_force": Key(
-        "vec3", "force", "Constant force on every bead, e.g. gravity (absent = off)."
-    ),
+    "effects.body_force": Key("vec3", "force", "Constant force on every bead, e.g. gravity (absent = off)."),
     "effects.non_slip_relaxation_rate": Key(
         "float", "1/time", "Drift correction rate of the non-slip constraint.", 1.0, **_NONNEG
     ),
@@ -190,16 +171,11 @@ SCENE_KEYS: dict[str, Key] = {
     "integrator.dt0": Key(
         "float",
         "time",
-        "Initial step (adaptive; default: automatic) or the constant step (fixed-step "
-        "solvers: required).",
+        "Initial step (adaptive; default: automatic) or the constant step (fixed-step solvers: required).",
         **_POS,
     ),
-    "integrator.max_steps": Key(
-        "int", "-", "Most solver steps per output segment.", 100_000, minimum=1
-    ),
-    "time.duration": Key(
-        "float", "time", "Simulated time (required; a whole number of save intervals).", **_POS
-    ),
+    "integrator.max_steps": Key("int", "-", "Most solver steps per output segment.", 100_000, minimum=1),
+    "time.duration": Key("float", "time", "Simulated time (required; a whole number of save intervals).", **_POS),
     "time.save_interval": Key("float", "time", "Time between saved states (required).", **_POS),
     "time.segment_saves": Key(
         "int",
@@ -208,9 +184,7 @@ SCENE_KEYS: dict[str, Key] = {
         10,
         minimum=1,
     ),
-    "output.path": Key(
-        "str", "-", "HDF5 output file (relative to the working directory).", "jaxfiber_out.h5"
-    ),
+    "output.path": Key("str", "-", "HDF5 output file (relative to the working directory).", "jaxfiber_out.h5"),
 }
 
 SECTIONS = (
@@ -248,9 +222,7 @@ def bad_value(key: str, value, allowed: str) -> ValueError:
     """The error for a key whose value is not allowed."""
     unit = SCENE_KEYS[key].unit if key in SCENE_KEYS else "-"
     unit_txt = f" ({unit})" if unit != "-" else ""
-    return ValueError(
-        f"Scene key `{key}` = {_fmt_value(value)} is not allowed: must be {allowed}{unit_txt}."
-    )
+    return ValueError(f"Scene key `{key}` = {_fmt_value(value)} is not allowed: must be {allowed}{unit_txt}.")
 
 
 def _finite_number(v) -> bool:
@@ -269,16 +241,10 @@ def coerce(key: str, value):
         if not isinstance(value, str):
             raise bad_value(key, value, spec.allowed())
         if kind == "choice" and value not in spec.choices:
-            raise ValueError(
-                str(bad_value(key, value, spec.allowed())) + nearest(value, spec.choices)
-            )
+            raise ValueError(str(bad_value(key, value, spec.allowed())) + nearest(value, spec.choices))
         return value
     if kind == "vec3":
-        if not (
-            isinstance(value, list | tuple)
-            and len(value) == 3
-            and all(_finite_number(v) for v in value)
-        ):
+        if not (isinstance(value, list | tuple) and len(value) == 3 and all(_finite_number(v) for v in value)):
             raise bad_value(key, value, spec.allowed())
         return tuple(float(v) for v in value)
     if kind == "mat3":
@@ -306,9 +272,7 @@ def keys_table(markdown: bool = False) -> str:
             return "—"
         if isinstance(spec.default, tuple):
             return "[" + ", ".join(f"{v:g}" for v in spec.default) + "]"
-        return (
-            _fmt_value(spec.default) if not isinstance(spec.default, float) else f"{spec.default:g}"
-        )
+        return _fmt_value(spec.default) if not isinstance(spec.default, float) else f"{spec.default:g}"
 
     rows = [(k, SCENE_KEYS[k].unit, default(SCENE_KEYS[k]), SCENE_KEYS[k].doc) for k in SCENE_KEYS]
     if markdown:
@@ -319,7 +283,4 @@ def keys_table(markdown: bool = False) -> str:
     wu = max(len(r[1]) for r in rows)
     wd = max(len(r[2]) for r in rows)
     head = f"{'key':<{wk}}  {'unit':<{wu}}  {'default':<{wd}}  meaning"
-    return "\n".join(
-        [head, "-" * len(head)]
-        + [f"{k:<{wk}}  {u:<{wu}}  {d:<{wd}}  {doc}" for k, u, d, doc in rows]
-    )
+    return "\n".join([head, "-" * len(head)] + [f"{k:<{wk}}  {u:<{wu}}  {d:<{wd}}  {doc}" for k, u, d, doc in rows])

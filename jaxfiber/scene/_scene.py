@@ -28,14 +28,25 @@ import math
 import pathlib
 import tomllib
 import types
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
 
-from ..integrate._simulate import SOLVERS
 from .._misc import nearest
+from ..integrate._simulate import SOLVERS
 from ._build import build as build, rest_body_positions
-from ._keys import ELASTIC_KEYS, FLOWS_WITH_RATE, SCENE_KEYS, SECTIONS, bad_value, coerce, section_members, split_key
+from ._keys import (
+    ELASTIC_KEYS,
+    FLOWS_WITH_RATE,
+    RENAMED_KEYS,
+    SCENE_KEYS,
+    SECTIONS,
+    bad_value,
+    coerce,
+    section_members,
+    split_key,
+)
 
 BUNDLED_SCENES = (
     "default",
@@ -67,6 +78,15 @@ def _flatten(d, section: str = "", out: dict | None = None) -> dict:
         if not isinstance(k, str):
             raise ValueError(f"Scene keys must be strings, got {k!r} in section [{section}].")
         full = f"{section}.{k}" if section else k
+        if full in RENAMED_KEYS:
+            warnings.warn(
+                f"Scene key `{full}` is deprecated; it is now `{RENAMED_KEYS[full]}` (one name per elastic term: "
+                "stretch, bend, twist). The old name still works for now.",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            full = RENAMED_KEYS[full]
+            k = full.rpartition(".")[2] if section else full
         # walk dotted names component by component so the first unknown part is the one reported
         parts = full.split(".")
         for i in range(len(section.split(".")) if section else 0, len(parts)):
@@ -89,9 +109,7 @@ def _flatten(d, section: str = "", out: dict | None = None) -> dict:
             out[full] = v
         else:
             if not isinstance(v, Mapping):
-                raise ValueError(
-                    f"`{full}` is a section: give a table ([{full}]) of keys, got {v!r}."
-                )
+                raise ValueError(f"`{full}` is a section: give a table ([{full}]) of keys, got {v!r}.")
             _flatten(v, full, out)
     return out
 
@@ -115,9 +133,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
             "effects.excluded_volume_stiffness",
         ):
             if k in v:
-                raise _conflict(
-                    f"`{k}` is for fiber.model = 'flexible' only, but the model is 'rigid'"
-                )
+                raise _conflict(f"`{k}` is for fiber.model = 'flexible' only, but the model is 'rigid'")
         if r["effects.excluded_volume"]:
             raise _conflict("effects.excluded_volume is for fiber.model = 'flexible' only")
     else:
@@ -145,13 +161,9 @@ def _resolve(given: Mapping, source: str | None) -> dict:
                     raise _conflict(f"`{key}` is given but {effect} = false")
         on = r["effects.excluded_volume"]
         if on and "effects.excluded_volume_stiffness" not in v:
-            raise _conflict(
-                "effects.excluded_volume = true needs `effects.excluded_volume_stiffness`"
-            )
+            raise _conflict("effects.excluded_volume = true needs `effects.excluded_volume_stiffness`")
         if not on and "effects.excluded_volume_stiffness" in v:
-            raise _conflict(
-                "`effects.excluded_volume_stiffness` is given but effects.excluded_volume = false"
-            )
+            raise _conflict("`effects.excluded_volume_stiffness` is given but effects.excluded_volume = false")
 
     # rest shape
     helix_keys = [k for k in ("fiber.helix_radius", "fiber.helix_pitch") if k in v]
@@ -168,40 +180,28 @@ def _resolve(given: Mapping, source: str | None) -> dict:
                 f"need √((2·helix_radius)² + (helix_pitch/2)²) > {bond:g}"
             )
     elif helix_keys:
-        raise _conflict(
-            f"`{helix_keys[0]}` is given but fiber.rest_shape = 'straight' (use 'helix')"
-        )
+        raise _conflict(f"`{helix_keys[0]}` is given but fiber.rest_shape = 'straight' (use 'helix')")
 
     # initial placement
     d = np.asarray(r["fiber.initial.direction"])
     if np.linalg.norm(d) == 0:
-        raise bad_value(
-            "fiber.initial.direction", list(r["fiber.initial.direction"]), "a non-zero vector"
-        )
-    if (
-        abs(np.linalg.norm(d) - 1) > 1e-14
-    ):  # normalise once (so resolving a resolved scene changes nothing)
+        raise bad_value("fiber.initial.direction", list(r["fiber.initial.direction"]), "a non-zero vector")
+    if abs(np.linalg.norm(d) - 1) > 1e-14:  # normalise once (so resolving a resolved scene changes nothing)
         r["fiber.initial.direction"] = tuple(float(x) for x in d / np.linalg.norm(d))
     kappa = r["fiber.initial.bend_curvature"]
     if kappa is not None and kappa != 0:
         if r["fiber.rest_shape"] != "straight":
             raise _conflict("`fiber.initial.bend_curvature` needs fiber.rest_shape = 'straight'")
-        if (
-            abs(kappa) * bond / 2 >= 1
-            or n * 2 * math.asin(abs(kappa) * bond / 2) > 2 * math.pi + 1e-12
-        ):
+        if abs(kappa) * bond / 2 >= 1 or n * 2 * math.asin(abs(kappa) * bond / 2) > 2 * math.pi + 1e-12:
             limit = 2 * math.sin(math.pi / n) / bond
             raise bad_value(
                 "fiber.initial.bend_curvature",
                 kappa,
-                f"|curvature| ≤ {limit:.6g} so that {n} beads {bond:g} apart fit on the arc "
-                "without overlapping",
+                f"|curvature| ≤ {limit:.6g} so that {n} beads {bond:g} apart fit on the arc without overlapping",
             )
     if r["fiber.rest_shape"] == "helix" and n > 2:
         x = rest_body_positions(r)
-        dist = np.linalg.norm(x[:, None] - x[None], axis=-1)[
-            np.abs(np.subtract.outer(range(n), range(n))) >= 2
-        ]
+        dist = np.linalg.norm(x[:, None] - x[None], axis=-1)[np.abs(np.subtract.outer(range(n), range(n))) >= 2]
         if dist.min() < 2 * r["fiber.bead_radius"] * (1 - 1e-9):
             raise _conflict(
                 f"beads of the helix (radius {r['fiber.helix_radius']:g}, pitch "
@@ -214,18 +214,13 @@ def _resolve(given: Mapping, source: str | None) -> dict:
     if kind in FLOWS_WITH_RATE:
         r["flow.rate"] = 1.0 if r["flow.rate"] is None else r["flow.rate"]
         if "flow.velocity_gradient" in v:
-            raise _conflict(
-                f"`flow.velocity_gradient` is given but flow.type = {kind!r} "
-                "(use 'velocity_gradient')"
-            )
+            raise _conflict(f"`flow.velocity_gradient` is given but flow.type = {kind!r} (use 'velocity_gradient')")
     else:
         if "flow.rate" in v:
             raise _conflict(f"`flow.rate` is given but flow.type = {kind!r} takes no rate")
         if kind == "velocity_gradient":
             if "flow.velocity_gradient" not in v:
-                raise _conflict(
-                    "flow.type = 'velocity_gradient' needs `flow.velocity_gradient` (3×3, 1/time)"
-                )
+                raise _conflict("flow.type = 'velocity_gradient' needs `flow.velocity_gradient` (3×3, 1/time)")
             L = np.asarray(r["flow.velocity_gradient"])
             if abs(np.trace(L)) > 1e-10 * max(np.abs(L).max(), 1e-300):
                 raise bad_value(
@@ -239,10 +234,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
     # integrator and time
     solver = r["integrator.solver"]
     if SOLVERS[solver][1] == "fixed" and r["integrator.dt0"] is None:
-        raise _conflict(
-            f"integrator.solver = {solver!r} is a fixed-step solver and needs "
-            "`integrator.dt0` (time)"
-        )
+        raise _conflict(f"integrator.solver = {solver!r} is a fixed-step solver and needs `integrator.dt0` (time)")
     duration, interval = r["time.duration"], r["time.save_interval"]
     for k in ("time.duration", "time.save_interval"):
         if r[k] is None:
@@ -251,9 +243,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
         raise bad_value("time.save_interval", interval, f"≤ time.duration = {duration:g}")
     ratio = duration / interval
     if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise bad_value(
-            "time.save_interval", interval, f"a whole fraction of time.duration = {duration:g}"
-        )
+        raise bad_value("time.save_interval", interval, f"a whole fraction of time.duration = {duration:g}")
     if SOLVERS[solver][1] == "fixed":
         per_segment = r["time.segment_saves"] * interval / r["integrator.dt0"]
         if per_segment > r["integrator.max_steps"]:
@@ -299,9 +289,7 @@ class Scene:
     @classmethod
     def _make(cls, given: Mapping, source: str | None = None) -> Scene:
         given = {k: coerce(k, x) for k, x in given.items() if x is not None}
-        return cls(
-            types.MappingProxyType(given), types.MappingProxyType(_resolve(given, source)), source
-        )
+        return cls(types.MappingProxyType(given), types.MappingProxyType(_resolve(given, source)), source)
 
     def __getitem__(self, key: str):
         if key not in self.values:
@@ -314,11 +302,7 @@ class Scene:
 
     def section(self, name: str) -> dict:
         """The resolved keys of one section (`"fiber"`, `"flow"`, ...) that are set."""
-        return {
-            split_key(k)[1]: x
-            for k, x in self.values.items()
-            if split_key(k)[0] == name and x is not None
-        }
+        return {split_key(k)[1]: x for k, x in self.values.items() if split_key(k)[0] == name and x is not None}
 
     def replace(self, **changes) -> Scene:
         """A new scene with some keys changed, by dotted key: `scene.replace(**{"flow.rate": 2.0})`.
@@ -349,13 +333,9 @@ class Scene:
 
     def to_toml(self) -> str:
         """The resolved scene as TOML text (every default written out), with units as comments."""
-        lines = [
-            f"# jaxfiber scene {self.name!r} (every key, unit and default: `jaxfiber scene --keys`)"
-        ]
+        lines = [f"# jaxfiber scene {self.name!r} (every key, unit and default: `jaxfiber scene --keys`)"]
         for section in SECTIONS:
-            keys = [
-                k for k in SCENE_KEYS if split_key(k)[0] == section and self.values[k] is not None
-            ]
+            keys = [k for k in SCENE_KEYS if split_key(k)[0] == section and self.values[k] is not None]
             if not keys:
                 continue
             if section:
