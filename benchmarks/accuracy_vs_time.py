@@ -72,7 +72,7 @@ import _timing  # noqa: E402
 import jaxfiber as jf  # noqa: E402
 from jaxfiber import analysis as rh  # noqa: E402
 from jaxfiber.apps import _study  # noqa: E402
-from jaxfiber.integrate._simulate import result_message
+from jaxfiber.integrate import result_message
 
 RESULTS = Path(__file__).resolve().parent / "results"
 LEVELS = ("free_drain", "ft", "fts")
@@ -144,7 +144,8 @@ def make_problem(scene: str, level: str):
                 "time": {"duration": float(ts[-1]), "save_interval": SAVE_INTERVAL},
             }
         )
-        model, y0, _, _ = jf.scene.build(s)
+        problem = jf.scene.build(s)
+        model, y0 = problem.model, problem.y0
     else:
         rest, y0 = _study.perturbed_initial_state(n, angle=angle)
         model, _ = _study.flexible_model(rest, level, spec["stiffness"])

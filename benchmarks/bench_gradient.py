@@ -47,7 +47,7 @@ import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
 from jaxfiber.apps import _fit  # noqa: E402
-from jaxfiber.integrate._simulate import ADJOINTS
+from jaxfiber.integrate import ADJOINTS
 from jaxfiber.scene._build import build
 from jaxfiber.scene._scene import scene_from_dict
 
@@ -78,7 +78,8 @@ TRUE = {"stretch_stiffness": 100.0, "bend_stiffness": 10.0, "twist_stiffness": 2
 
 def problem_for(n_beads, level, duration, max_steps, adjoint):
     true = helix_scene(n_beads, level, duration, max_steps, **TRUE)
-    model, y0, ts, kw = build(true)
+    problem = build(true)
+    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     sol = jf.simulate(model, y0, ts, **kw)
     target = np.asarray(sol.ys.positions)
     start = helix_scene(
@@ -90,7 +91,8 @@ def problem_for(n_beads, level, duration, max_steps, adjoint):
         bend_stiffness=13.0,
         twist_stiffness=2.6,
     )
-    m, y, t, k = build(start)
+    problem = build(start)
+    m, y, t, k = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     dtype = y.positions.dtype
     problem = _fit._Problem(
         m,

@@ -47,7 +47,7 @@ import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
 from jaxfiber import analysis as rh  # noqa: E402
-from jaxfiber.integrate._simulate import result_message
+from jaxfiber.integrate import result_message
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_scene.jsonl"
 LEVELS = ("free_drain", "ft", "fts")
@@ -55,7 +55,8 @@ LEVELS = ("free_drain", "ft", "fts")
 
 def run_level(level, repeats, env, log):
     scene = jf.scene.default_scene().replace(**{"hydrodynamics.level": level})
-    model, y0, save_times, options = jf.scene.build(scene)
+    problem = jf.scene.build(scene)
+    model, y0, save_times, options = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     params, static = eqx.partition(model, eqx.is_array)
     ts = jnp.asarray(save_times)
     n = int(y0.positions.shape[0])

@@ -37,7 +37,7 @@ from IPython.display import Image, display
 
 from jaxfiber import analysis as rh
 from jaxfiber.apps import _study as st
-from jaxfiber.integrate._simulate import simulate
+from jaxfiber.integrate import simulate
 
 FULL = False  # True: the full study (N = 10 and 20, ~10-15 min on 2 cores); False: N = 4, two stiffnesses
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")

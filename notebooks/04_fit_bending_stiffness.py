@@ -70,7 +70,8 @@ def scene(bend_stiffness):
 
 
 true_scene = scene(TRUE_KB)
-model, y0, save_times, options = jf.scene.build(true_scene)
+problem = jf.scene.build(true_scene)
+model, y0, save_times, options = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
 solution = jf.simulate(model, y0, save_times, **options)
 rng = np.random.default_rng(0)
 observed = np.asarray(solution.ys.positions[-1]) + NOISE * rng.standard_normal((6, 3))
@@ -137,7 +138,8 @@ ax2.legend(fontsize=8)
 
 
 def final_shape(s):
-    m, y, ts, kw = jf.scene.build(s)  # same structure as the true scene: the compiled solve is reused
+    problem = jf.scene.build(s)
+    m, y, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()  # same structure as the true scene: the compiled solve is reused
     return np.asarray(jf.simulate(m, y, ts, **kw).ys.positions[-1])
 
 

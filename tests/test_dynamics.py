@@ -12,7 +12,7 @@ from jaxfiber.forces._generalized import generalized_forces
 from jaxfiber.geometry._quaternion import from_rotation_vector, multiply, rotate
 from jaxfiber.geometry._shapes import frames_along_bonds, helix_positions, straight_positions
 from jaxfiber.geometry._states import FiberState
-from jaxfiber.integrate._simulate import result_message, simulate
+from jaxfiber.integrate import result_message, simulate
 
 A = 1.0
 ETA = 1.0
@@ -283,7 +283,7 @@ def test_failure_is_reported_and_partial_trajectory_kept():
     sol = simulate(model, state, jnp.linspace(0, 50.0, 11), max_steps=40)
     ok, msg = result_message(sol)
     assert not ok and "max_steps" in msg
-    from jaxfiber.integrate._simulate import last_finite_index
+    from jaxfiber.integrate import last_finite_index
 
     k = last_finite_index(sol)
     assert 0 <= k < 10

@@ -48,7 +48,8 @@ def helix_scene(level="free_drain", **elastic):
 
 
 def trajectory(scene):
-    model, y0, ts, kw = build(scene)
+    problem = build(scene)
+    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     sol = jf.simulate(model, y0, ts, **kw)
     return ts, np.asarray(sol.ys.positions)
 
@@ -141,7 +142,7 @@ def test_fit_recovers_bend_and_twist_from_a_file_without_recompiling(bend_fit, t
     assert result.values["twist_stiffness"] == pytest.approx(TRUE["twist_stiffness"], rel=RECOVERY_RTOL)
     assert result.target_source == str(path)
     # the fitted scene reproduces the fitted model
-    model, *_ = build(result.scene)
+    model = build(result.scene).model
     assert float(model.energies[1].stiffness) == pytest.approx(result.values["bend_stiffness"], rel=1e-12)
     assert float(model.energies[2].stiffness) == pytest.approx(result.values["twist_stiffness"], rel=1e-12)
 

@@ -19,7 +19,7 @@ from jaxfiber.dynamics._build import flexible_fiber, rigid_fiber
 from jaxfiber.geometry._quaternion import from_rotation_vector, multiply, rotate
 from jaxfiber.geometry._shapes import frames_along_bonds, straight_positions
 from jaxfiber.geometry._states import FiberState, RigidState
-from jaxfiber.integrate._simulate import last_finite_index, result_message, simulate
+from jaxfiber.integrate import last_finite_index, result_message, simulate
 
 A = 1.0
 LEVELS = ("free_drain", "ft", "fts")

@@ -12,7 +12,7 @@ import jaxfiber as jf
 import jaxfiber.apps._run as run_module
 import jaxfiber.integrate._simulate as integrate
 from jaxfiber.apps._run import _diagnostics
-from jaxfiber.integrate._simulate import simulate
+from jaxfiber.integrate import simulate
 from jaxfiber.io._files import TrajectoryFile
 from jaxfiber.scene._scene import scene_from_toml
 
@@ -87,7 +87,8 @@ def test_segments_compile_once(tiny_run):
 
 def test_output_equals_the_in_memory_solution(tiny_run):
     result, out, _ = tiny_run
-    model, y, save_times, kwargs = jf.scene.build(result.scene)
+    problem = jf.scene.build(result.scene)
+    model, y, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     assert np.array_equal(out["time"], save_times)
     rows_x, rows_q = [np.asarray(y.positions)[None]], [np.asarray(y.orientations)[None]]
     for j in range(SEGMENTS):  # the same segments in memory (compiled already by the run)

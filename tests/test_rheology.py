@@ -18,7 +18,7 @@ from jaxfiber.cli._main import main
 from jaxfiber.dynamics._build import rigid_fiber
 from jaxfiber.geometry._shapes import straight_positions
 from jaxfiber.geometry._states import RigidState
-from jaxfiber.integrate._simulate import result_message, simulate
+from jaxfiber.integrate import result_message, simulate
 
 A = 1.0
 ETA = 1.0

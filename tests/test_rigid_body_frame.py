@@ -99,11 +99,11 @@ def test_direct_path_flag_and_scene_default():
     assert direct.body_response is None
     model = direct.with_body_response()
     assert model.body_response.bead_forces.shape == (11, 7, 3)
-    scene_model, _, _, _ = jf.scene.build(
+    scene_model = jf.scene.build(
         jf.scene.scene_from_dict(
             {"fiber": {"model": "rigid", "n_beads": 4}, "time": {"duration": 1.0, "save_interval": 0.5}}
         )
-    )
+    ).model
     assert isinstance(scene_model, jf.RigidFiber) and scene_model.body_response is not None
 
 

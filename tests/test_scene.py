@@ -45,7 +45,7 @@ def _energy_and_residual(model, state):
             tiny(fiber={"initial": {"centre": [0, 0, 0]}}),
             r"`centre` in section \[fiber.initial\].* Did you mean 'center'\?",
         ),
-        (tiny(effects={"bend": True}), r"`bend` in section \[effects\].*Did you mean 'bending'\?"),
+        (tiny(effects={"bending_": True}), r"`bending_` in section \[effects\].*Did you mean 'bend'\?"),
         (
             tiny(time={"zzz": 1}),
             r"`zzz` in section \[time\]; allowed: duration, save_interval, segment_saves\.$",
@@ -169,7 +169,7 @@ def _without(d, section, key):
                     "bend_stiffness": 1.0,
                     "twist_stiffness": 1.0,
                 },
-                effects={"torsion": False},
+                effects={"twist": False},
             ),
             r"`fiber.twist_stiffness` is given but effects.twist = false",
         ),
@@ -266,7 +266,8 @@ def test_load_scene_errors_name_the_file(tmp_path):
 @pytest.mark.parametrize("name", BUNDLED_SCENES)
 def test_bundled_scenes_parse_build_and_round_trip(name):
     scene = jf.scene.load_scene(name)
-    model, y0, save_times, kwargs = jf.scene.build(scene)
+    problem = jf.scene.build(scene)
+    model, y0, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     assert scene.name == name
     assert isinstance(model, jf.RigidFiber if scene["fiber.model"] == "rigid" else jf.FlexibleFiber)
     assert save_times[0] == 0 and save_times[-1] == pytest.approx(scene["time.duration"], rel=EXACT)
@@ -278,7 +279,8 @@ def test_bundled_scenes_parse_build_and_round_trip(name):
 
 def test_default_scene_builds_the_documented_fiber():
     scene = jf.scene.default_scene()
-    model, y0, save_times, kwargs = jf.scene.build(scene)
+    problem = jf.scene.build(scene)
+    model, y0, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     assert isinstance(model, jf.FlexibleFiber) and isinstance(y0, FiberState)
     assert y0.positions.shape == (10, 3) and y0.orientations.shape == (10, 4)
     assert [e.name for e in model.energies] == ["stretch", "bend", "twist"]
@@ -316,7 +318,7 @@ def test_scene_is_immutable_and_replace_revalidates():
     # removing a key returns it to its default; changing the flow type drops keys it does not take
     assert scene.with_value("flow.rate", None)["flow.rate"] == 1.0
     quiet = scene.replace(**{"flow.type": "quiescent", "flow.rate": None})
-    assert quiet["flow.rate"] is None and jf.scene.build(quiet)[0].flow is None
+    assert quiet["flow.rate"] is None and jf.scene.build(quiet).model.flow is None
 
 
 def test_to_dict_and_to_toml_are_fully_resolved():
@@ -341,16 +343,16 @@ def test_keys_table_documents_every_key_with_its_unit():
 def test_effects_that_are_off_are_absent_from_the_model():
     scene = jf.scene.scene_from_dict(
         tiny(
-            effects={"torsion": False, "non_slip": False, "body_force": [0.0, 0.0, -1.0]},
+            effects={"twist": False, "non_slip": False, "body_force": [0.0, 0.0, -1.0]},
             flow={"type": "quiescent", "rate": None},
         )
     )
-    model = jf.scene.build(scene)[0]
+    model = jf.scene.build(scene).model
     assert [e.name for e in model.energies] == ["stretch", "bend", "body_force"]
     assert model.non_slip is None and model.flow is None
     ev = jf.scene.build(
         jf.scene.scene_from_dict(tiny(effects={"excluded_volume": True, "excluded_volume_stiffness": 7.0}))
-    )[0]
+    ).model
     assert [e.name for e in ev.energies][-1] == "excluded_volume"
 
 
@@ -370,8 +372,10 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
             },
         }
     )
-    m0, y0, *_ = jf.scene.build(jf.scene.scene_from_dict(base))
-    m1, y1, *_ = jf.scene.build(jf.scene.scene_from_dict(placed))
+    problem = jf.scene.build(jf.scene.scene_from_dict(base))
+    m0, y0 = problem.model, problem.y0
+    problem = jf.scene.build(jf.scene.scene_from_dict(placed))
+    m1, y1 = problem.model, problem.y0
     x1 = np.asarray(y1.positions)
     assert np.allclose(x1.mean(axis=0), [1.0, -2.0, 3.0], atol=EXACT)
     # a rigid motion of the rest shape: zero elastic energy and zero non-slip residual
@@ -392,9 +396,10 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
 
 def test_bend_curvature_starts_from_a_planar_arc_that_satisfies_non_slip():
     kappa = 0.1
-    model, y0, *_ = jf.scene.build(
+    problem = jf.scene.build(
         jf.scene.scene_from_dict(tiny(fiber={"n_beads": 6, "initial": {"bend_curvature": kappa}}))
     )
+    model, y0 = problem.model, problem.y0
     x = np.asarray(y0.positions)
     # circle through three beads has radius 1/κ
     a, b, c = x[0], x[2], x[5]
@@ -417,8 +422,19 @@ def test_rigid_scene_builds_center_and_orientation():
             },
         }
     )
-    model, y0, *_ = jf.scene.build(scene)
+    problem = jf.scene.build(scene)
+    model, y0 = problem.model, problem.y0
     assert isinstance(y0, jf.RigidState) and model.body_force is not None
     x = np.asarray(model.bead_positions(y0))
     assert np.allclose(x.mean(axis=0), [0, 5, 0], atol=EXACT)
     assert np.allclose(x[:, 0], 0, atol=EXACT) and np.allclose(np.diff(x[:, 1]), 2.0, atol=EXACT)
+
+
+def test_renamed_effect_keys_still_work_with_a_deprecation_message():
+    """`effects.bending` / `effects.torsion` (before one vocabulary per term) map to `effects.bend` / `effects.twist`."""
+    with pytest.warns(DeprecationWarning, match=r"`effects.bending` is deprecated; it is now `effects.bend`"):
+        old = jf.scene.scene_from_dict(tiny(effects={"bending": False}))
+    with pytest.warns(DeprecationWarning, match=r"`effects.torsion` is deprecated; it is now `effects.twist`"):
+        old_t = jf.scene.scene_from_dict({**tiny(), "effects.torsion": False})
+    assert old["effects.bend"] is False and old_t["effects.twist"] is False
+    assert old.values == jf.scene.scene_from_dict(tiny(effects={"bend": False})).values

@@ -78,7 +78,8 @@ def test_sweep_members_equal_individual_runs(chunked):
     result, _ = chunked
     assert result.ok.all(), result.status
     for i in (0, 3, 5):
-        model, y0, ts, kw = build(result.scenes[i])
+        problem = build(result.scenes[i])
+        model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
         sol = jf.simulate(model, y0, ts, **kw)
         np.testing.assert_allclose(result.positions[i], np.asarray(sol.ys.positions), rtol=BATCH_RTOL, atol=BATCH_ATOL)
         np.testing.assert_allclose(
@@ -105,7 +106,8 @@ def test_a_failing_member_does_not_spoil_the_others(chunked):
     assert failing.num_steps[1] == 300
     assert failing.n_saved[1] < failing.time.size and failing.n_saved[0] == failing.time.size
     # the good members are what they are on their own
-    model, y0, ts, kw = build(failing.scenes[2])
+    problem = build(failing.scenes[2])
+    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     np.testing.assert_allclose(
         failing.positions[2],
         np.asarray(jf.simulate(model, y0, ts, **kw).ys.positions),

@@ -49,7 +49,7 @@ import optax
 from .._misc import nearest
 from ..analysis._shapes import end_to_end_distance, mean_curvature
 from ..dynamics._flexible import FlexibleFiber
-from ..integrate._simulate import ADJOINTS, simulate
+from ..integrate import ADJOINTS, simulate
 
 PARAMETERS = {
     "stretch_stiffness": ("force/length", "k_s", "fiber.stretch_stiffness"),

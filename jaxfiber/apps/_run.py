@@ -26,7 +26,7 @@ from ..analysis._orbit_class import classify_orbit
 from ..analysis._stress import continued_angle, period_summary, saved_rheology_rows
 from ..dynamics._rigid import RigidFiber
 from ..geometry._states import FiberState, RigidState
-from ..integrate._simulate import last_finite_index, result_message, simulate
+from ..integrate import last_finite_index, result_message, simulate
 from ..io._files import TrajectoryFile, package_versions
 from ..scene._build import build
 from ..scene._scene import Scene, scene_from_toml
@@ -342,7 +342,8 @@ def run_scene(
     path = os.fspath(output if output is not None else scene["output.path"])
     scene = scene.with_value("output.path", path)
     started = time.perf_counter()
-    model, y, save_times, kwargs = build(scene)
+    problem = build(scene)
+    model, y, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     rigid = isinstance(model, RigidFiber)
     dtype = jax.tree_util.tree_leaves(y)[0].dtype
     per = scene["time.segment_saves"]

@@ -37,7 +37,7 @@ from ..dynamics._build import flexible_fiber, psm_stiffness
 from ..flow import simple_shear
 from ..geometry._shapes import frames_along_bonds, straight_positions
 from ..geometry._states import FiberState
-from ..integrate._simulate import result_message, simulate
+from ..integrate import result_message, simulate
 
 BEAD_RADIUS = 1.0
 VISCOSITY = 1.0

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._misc import nearest
 from ..dynamics._rigid import RigidFiber
-from ..integrate._simulate import MESSAGES, result_message, simulate
+from ..integrate import NON_FINITE, result_message, simulate
 from ..scene._build import build
 from ..scene._keys import SCENE_KEYS
 from ..scene._scene import Scene, scene_from_dict
@@ -137,7 +137,8 @@ def member_scenes(scene: Scene, keys, members) -> list[Scene]:
 
 
 def _build_member(scene: Scene):
-    model, y0, save_times, kwargs = build(scene)
+    problem = build(scene)
+    model, y0, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     dynamic, static = eqx.partition(model, eqx.is_array)
     return dynamic, static, y0, np.asarray(save_times), tuple(sorted(kwargs.items()))
 
@@ -260,7 +261,7 @@ def _statuses(sol, n_real: int):
         i = int(np.nonzero(codes == c)[0][0])
         member = jax.tree.map(lambda a, i=i: a[i], sol)
         ok, msg = result_message(member)
-        message[int(c)] = None if (ok or msg == MESSAGES["non_finite_state"]) else msg  # None: solver succeeded
+        message[int(c)] = None if (ok or msg == NON_FINITE) else msg  # None: solver succeeded
     status, ok = [], np.zeros(n_real, bool)
     for i in range(n_real):
         msg = message[int(codes[i])]
@@ -268,7 +269,7 @@ def _statuses(sol, n_real: int):
             status.append("successful")
             ok[i] = True
         else:
-            status.append("failed: " + (msg if msg is not None else MESSAGES["non_finite_state"]))
+            status.append("failed: " + (msg if msg is not None else NON_FINITE))
     return status, ok, n_saved[:n_real]
 
 

@@ -202,7 +202,7 @@ def lu_solve(lu_and_pivots, b, trans: int = 0):
 class LoopBatchedLU(lx.LU):
     """`lineax.LU` whose factorisation and solves never issue batched LAPACK calls on CPU (see the module notes).
 
-    The linear solver of the Newton iterations of the implicit integrators (`_integrate.make_solver`), so that a
+    The linear solver of the Newton iterations of the implicit integrators (`integrate.SolverEntry.make`), so that a
     `vmap` over runs (a sweep) of `kvaerno5` cannot hang the CPU runtime either. Same results as `lineax.LU`.
     """
 

@@ -1,10 +1,11 @@
 """Time integration with diffrax: `simulate`, its `Solution`, the solver registry and the outcome of a run."""
 
-from ._simulate import (
-    ADJOINTS as ADJOINTS,
-    SOLVERS as SOLVERS,
-    Solution as Solution,
+from ._simulate import Solution as Solution, simulate as simulate
+from ._solvers import ADJOINTS as ADJOINTS, SOLVERS as SOLVERS, SolverEntry as SolverEntry
+from ._status import (
+    NON_FINITE as NON_FINITE,
     last_finite_index as last_finite_index,
     result_message as result_message,
-    simulate as simulate,
+    solver_message as solver_message,
 )
+from ._problem import IntegratorOptions as IntegratorOptions, Problem as Problem

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..integrate import IntegratorOptions, Problem
 from ._keys import ELASTIC_KEYS
 
 
@@ -125,14 +126,11 @@ def stiffnesses(values: Mapping) -> tuple:
     )
 
 
-def build(scene):
-    """Model, initial state, save times and integrator options of a scene.
+def build(scene) -> Problem:
+    """The `Problem` of a scene: model, initial state, save times and integrator options.
 
-    Returns:
-        `(model, y0, save_times, integrator_kwargs)`: a `FlexibleFiber` with a `FiberState`, or a
-            `RigidFiber` with a `RigidState`; `save_times` `(n_save,)` NumPy float64 from 0 to
-            `time.duration`; keyword arguments of `simulate` (solver, rtol, atol, dt0, max_steps).
-            Effects that are off are absent from the model.
+    The model is a `FlexibleFiber` with a `FiberState`, or a `RigidFiber` with a `RigidState`; effects that are off
+    are absent from it. `save_times` `(n_save,)` are NumPy float64 from 0 to `time.duration`.
     """
     import jax.numpy as jnp
 
@@ -175,11 +173,11 @@ def build(scene):
         y0 = FiberState(jnp.asarray(x, dtype), jnp.asarray(q, dtype))
     n_save = round(v["time.duration"] / v["time.save_interval"]) + 1
     save_times = v["time.save_interval"] * np.arange(n_save, dtype=np.float64)
-    kwargs = dict(
+    options = IntegratorOptions(
         solver=v["integrator.solver"],
         rtol=v["integrator.rtol"],
         atol=v["integrator.atol"],
         dt0=v["integrator.dt0"],
         max_steps=v["integrator.max_steps"],
     )
-    return model, y0, save_times, kwargs
+    return Problem(model, y0, save_times, options)

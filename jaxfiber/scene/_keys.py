@@ -10,7 +10,7 @@ import dataclasses
 import math
 
 from .._misc import nearest
-from ..integrate._simulate import SOLVERS
+from ..integrate import SOLVERS
 
 FLOW_TYPES = (
     "simple_shear",

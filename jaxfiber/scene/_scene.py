@@ -34,7 +34,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .._misc import nearest
-from ..integrate._simulate import SOLVERS
+from ..integrate import SOLVERS
 from ._build import build as build, rest_body_positions
 from ._keys import (
     ELASTIC_KEYS,
@@ -233,7 +233,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
 
     # integrator and time
     solver = r["integrator.solver"]
-    if SOLVERS[solver][1] == "fixed" and r["integrator.dt0"] is None:
+    if not SOLVERS[solver].adaptive and r["integrator.dt0"] is None:
         raise _conflict(f"integrator.solver = {solver!r} is a fixed-step solver and needs `integrator.dt0` (time)")
     duration, interval = r["time.duration"], r["time.save_interval"]
     for k in ("time.duration", "time.save_interval"):
@@ -244,7 +244,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
     ratio = duration / interval
     if abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise bad_value("time.save_interval", interval, f"a whole fraction of time.duration = {duration:g}")
-    if SOLVERS[solver][1] == "fixed":
+    if not SOLVERS[solver].adaptive:
         per_segment = r["time.segment_saves"] * interval / r["integrator.dt0"]
         if per_segment > r["integrator.max_steps"]:
             raise _conflict(

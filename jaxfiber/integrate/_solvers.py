@@ -1,0 +1,94 @@
+"""The solver and adjoint registries: names a scene or a caller may use, each an object that says what it is.
+
+`simulate` takes a registered name or any diffrax solver / adjoint instance. The scene layer reads the registry (which
+names exist, which need a fixed step `dt0`) and never re-parses solver classes itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import diffrax as dfx
+import optimistix as optx
+
+from .._misc import nearest
+from ..hydro._linalg import LoopBatchedLU
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverEntry:
+    """One registered solver.
+
+    Attributes:
+        name: the registry name (scene key `integrator.solver`).
+        solver_class: the diffrax solver class.
+        adaptive: `True` for an adaptive step (PID controller at rtol/atol); `False` for a constant step `dt0`.
+        doc: one line for `jaxfiber scene --keys` and the docs.
+    """
+
+    name: str
+    solver_class: type
+    adaptive: bool
+    doc: str
+
+    @property
+    def implicit(self) -> bool:
+        return issubclass(self.solver_class, dfx.AbstractImplicitSolver)
+
+    def make(self, rtol: float, atol: float) -> dfx.AbstractSolver:
+        """The diffrax solver instance.
+
+        Implicit solvers use a full Newton iteration (Jacobian refreshed each iteration) at the step-size
+        controller's tolerances: on stiff fibers diffrax's default chord iteration kept failing and halved the step
+        (measured: 1639 steps, 882 rejected, vs 35 steps, 5 rejected, for k_s a²/k_b = 1e4 over 2 time units). Its
+        linear solves are `hydro._linalg.LoopBatchedLU` (LU that loops over a vmapped batch on CPU), so a vmap over
+        implicit runs (a sweep) cannot hang jaxlib's thread pool.
+        """
+        if self.implicit:
+            return self.solver_class(root_finder=optx.Newton(rtol=rtol, atol=atol, linear_solver=LoopBatchedLU()))
+        return self.solver_class()
+
+
+def _entries(*entries: SolverEntry) -> dict[str, SolverEntry]:
+    return {e.name: e for e in entries}
+
+
+SOLVERS: dict[str, SolverEntry] = _entries(
+    SolverEntry("tsit5", dfx.Tsit5, True, "explicit Runge-Kutta 5(4), adaptive (the default)"),
+    SolverEntry("dopri5", dfx.Dopri5, True, "explicit Dormand-Prince 5(4), adaptive"),
+    SolverEntry("dopri8", dfx.Dopri8, True, "explicit Dormand-Prince 8(7), adaptive"),
+    SolverEntry("kvaerno3", dfx.Kvaerno3, True, "implicit ESDIRK 3(2) for stiff fibers, adaptive"),
+    SolverEntry("kvaerno5", dfx.Kvaerno5, True, "implicit ESDIRK 5(4) for stiff fibers, adaptive"),
+    SolverEntry("euler", dfx.Euler, False, "explicit Euler, constant step dt0"),
+    SolverEntry("heun", dfx.Heun, False, "explicit Heun, constant step dt0"),
+    SolverEntry("midpoint", dfx.Midpoint, False, "explicit midpoint, constant step dt0"),
+    SolverEntry("tsit5_fixed", dfx.Tsit5, False, "Tsit5 at a constant step dt0"),
+)
+"""Registered solvers by name: explicit adaptive (tsit5 default, dopri5, dopri8), implicit adaptive for stiff fibers
+(kvaerno3, kvaerno5), fixed step (euler, heun, midpoint, tsit5_fixed)."""
+
+ADJOINTS: dict[str, Callable[[], dfx.AbstractAdjoint]] = {
+    "recursive_checkpoint": dfx.RecursiveCheckpointAdjoint,
+    "direct": dfx.DirectAdjoint,
+    "backsolve": dfx.BacksolveAdjoint,
+}
+"""How gradients flow through a solve, by name: `recursive_checkpoint` (default), `direct`, `backsolve`."""
+
+
+def solver_entry(name: str) -> SolverEntry:
+    """The registry entry of `name`, or a `ValueError` that lists the names (and the closest one)."""
+    if name not in SOLVERS:
+        raise ValueError(f"Unknown solver {name!r}; choose one of {', '.join(SOLVERS)}.{nearest(name, SOLVERS)}")
+    return SOLVERS[name]
+
+
+def as_adjoint(adjoint) -> dfx.AbstractAdjoint:
+    """A diffrax adjoint from a name of `ADJOINTS` or an `AbstractAdjoint` instance."""
+    if isinstance(adjoint, dfx.AbstractAdjoint):
+        return adjoint
+    if adjoint not in ADJOINTS:
+        raise ValueError(
+            f"Unknown adjoint {adjoint!r}; choose one of {', '.join(ADJOINTS)}.{nearest(str(adjoint), ADJOINTS)}"
+        )
+    return ADJOINTS[adjoint]()
