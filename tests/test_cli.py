@@ -11,7 +11,7 @@ from scene_cases import TINY, tiny, toml_of
 
 import jaxfiber as jf
 from jaxfiber.analysis import rigid_in_plane_orbit
-from jaxfiber.cli._main import main
+from jaxfiber.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -12,7 +12,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber.apps import _fit
-from jaxfiber.cli._main import main
+from jaxfiber.cli import main
 from jaxfiber.geometry._shapes import straight_positions
 from jaxfiber.io._files import TrajectoryFile, read_fit
 from jaxfiber.scene._build import build

@@ -14,7 +14,7 @@ import pytest
 import jaxfiber as jf
 from jaxfiber import analysis as rh
 from jaxfiber.apps import _study as st
-from jaxfiber.cli._main import main
+from jaxfiber.cli import main
 from jaxfiber.dynamics._build import rigid_fiber
 from jaxfiber.geometry._shapes import straight_positions
 from jaxfiber.geometry._states import RigidState

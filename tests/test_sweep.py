@@ -10,7 +10,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber.apps import _sweep
-from jaxfiber.cli._main import main
+from jaxfiber.cli import main
 from jaxfiber.io._files import read_sweep
 from jaxfiber.scene._build import build
 from jaxfiber.scene._scene import scene_from_dict

@@ -48,6 +48,7 @@ import optax
 
 from .._misc import nearest
 from ..analysis._shapes import end_to_end_distance, mean_curvature
+from ..dynamics import PSM_FACTORS
 from ..dynamics._flexible import FlexibleFiber
 from ..integrate import ADJOINTS, simulate
 
@@ -478,7 +479,7 @@ def _parameter_map(names, model, scene, term_index):
     matrix = np.zeros((n_terms, _N_SLOTS))
     offset = log_k0.copy()
     initial = {}
-    factors = {"stretch": math.pi * a / 2, "bend": math.pi * a**3 / 8, "twist": math.pi * a**3 / 4}
+    factors = {term: factor(a) for term, factor in PSM_FACTORS.items()}
     for j, name in enumerate(names):
         if name in _TERM_OF:
             t = _TERM_OF[name]

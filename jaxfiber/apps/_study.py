@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import analysis as rh
-from ..dynamics._build import flexible_fiber, psm_stiffness
+from ..dynamics import POISSON_RATIO, flexible_fiber, psm_stiffness, shear_modulus
 from ..flow import simple_shear
 from ..geometry._shapes import frames_along_bonds, straight_positions
 from ..geometry._states import FiberState
@@ -42,7 +42,6 @@ from ..integrate import result_message, simulate
 BEAD_RADIUS = 1.0
 VISCOSITY = 1.0
 SHEAR_RATE = 1.0
-POISSON_RATIO = 0.3
 """ν of the fiber material: $G = E/(2(1+\\nu))$, i.e. $k_t = k_b/1.3$."""
 INITIAL_ANGLE = 0.3
 """rad. Flexible runs start in the shear plane at φ0 = 0.3 from the flow axis (in the extensional quadrant, so
@@ -255,7 +254,7 @@ def perturbed_initial_state(n_beads, angle=INITIAL_ANGLE, amplitude=PERTURBATION
 def flexible_model(rest_positions, level, stiffness):
     """`FlexibleFiber` in simple shear with PSM springs for $E = E^*\\eta\\dot\\gamma$ (traceable `stiffness`)."""
     e = stiffness * VISCOSITY * SHEAR_RATE
-    ks, kb, kt = psm_stiffness(e, e / (2 * (1 + POISSON_RATIO)), BEAD_RADIUS)
+    ks, kb, kt = psm_stiffness(e, shear_modulus(e, POISSON_RATIO), BEAD_RADIUS)
     model, rest = flexible_fiber(
         rest_positions,
         bead_radius=BEAD_RADIUS,

@@ -15,15 +15,6 @@ from ._flexible import FlexibleFiber
 from ._rigid import RigidFiber
 
 
-def psm_stiffness(youngs_modulus, shear_modulus, bead_radius):
-    """PSM spring constants from moduli (force/length²).
-
-    $k_s = \\pi a E/2$ (force/length), $k_b = \\pi a^3 E/8$, $k_t = \\pi a^3 G/4$ (force·length).
-    """
-    a = bead_radius
-    return np.pi * a * youngs_modulus / 2, np.pi * a**3 * youngs_modulus / 8, np.pi * a**3 * shear_modulus / 4
-
-
 def flexible_fiber(
     rest_positions,
     *,

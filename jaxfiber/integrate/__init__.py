@@ -1,5 +1,6 @@
 """Time integration with diffrax: `simulate`, its `Solution`, the solver registry and the outcome of a run."""
 
+from ._problem import IntegratorOptions as IntegratorOptions, Problem as Problem
 from ._simulate import Solution as Solution, simulate as simulate
 from ._solvers import ADJOINTS as ADJOINTS, SOLVERS as SOLVERS, SolverEntry as SolverEntry
 from ._status import (
@@ -8,4 +9,3 @@ from ._status import (
     result_message as result_message,
     solver_message as solver_message,
 )
-from ._problem import IntegratorOptions as IntegratorOptions, Problem as Problem

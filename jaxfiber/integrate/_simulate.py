@@ -13,6 +13,7 @@ from jaxtyping import Array
 
 from ._solvers import as_adjoint, solver_entry
 
+
 class Solution(eqx.Module):
     """A trajectory.
 

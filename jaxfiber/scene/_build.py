@@ -110,7 +110,7 @@ def make_flow(values: Mapping, dtype):
 
 def stiffnesses(values: Mapping) -> tuple:
     """$(k_s, k_b, k_t)$ of a flexible scene, `None` for each effect that is off."""
-    from ..dynamics._build import psm_stiffness
+    from ..dynamics import psm_stiffness
 
     if values["fiber.youngs_modulus"] is not None:
         k = psm_stiffness(

@@ -34,6 +34,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .._misc import nearest
+from ..dynamics import shear_modulus
 from ..integrate import SOLVERS
 from ._build import build as build, rest_body_positions
 from ._keys import (
@@ -61,7 +62,6 @@ BUNDLED_SCENES = (
 META_KEYS = ("name", "output.path")
 """Keys that describe a run rather than its physics; ignored when a run is resumed."""
 
-POISSON_DEFAULT_RATIO = 2.6  # G = E / (2 (1 + ν)) with ν = 0.3
 
 _MODULI = ("fiber.youngs_modulus", "fiber.shear_modulus")
 _STIFFNESSES = tuple(k for _, k in ELASTIC_KEYS)
@@ -149,7 +149,7 @@ def _resolve(given: Mapping, source: str | None) -> dict:
             raise _conflict("`fiber.shear_modulus` is given without `fiber.youngs_modulus`")
         if moduli:
             if r["fiber.shear_modulus"] is None:
-                r["fiber.shear_modulus"] = r["fiber.youngs_modulus"] / POISSON_DEFAULT_RATIO
+                r["fiber.shear_modulus"] = shear_modulus(r["fiber.youngs_modulus"])
         else:
             for effect, key in ELASTIC_KEYS:
                 if r[effect] and key not in v and n > 1:
