@@ -136,9 +136,9 @@ def orbit_constant(direction, aspect_ratio):
     and $\varphi$ the azimuth from the flow axis x towards the gradient axis y. From Jeffery's equations
     $\dot\theta = (B\dot\gamma/4)\sin2\theta\sin2\varphi$, $\dot\varphi = -(\dot\gamma/2)(1 - B\cos2\varphi)$ one gets
     $d\ln\tan\theta/d\varphi = -\tfrac12 d\ln(1 - B\cos2\varphi)/d\varphi$, so
-    $\tan\theta\,(r_e^2\sin^2\varphi + \cos^2\varphi)^{1/2}$ is conserved; dividing by $r_e$ makes $C = \tan\theta$ where
-    the fiber crosses the gradient axis ($\varphi = \pm\pi/2$). $C = 0$: spinning about the vorticity axis (log
-    rolling); $C = \infty$: tumbling in the shear plane. `direction` `(..., 3)` need not be unit; $C \ge 0$.
+    $\tan\theta\,(r_e^2\sin^2\varphi + \cos^2\varphi)^{1/2}$ is conserved; dividing by $r_e$ makes
+    $C = \tan\theta$ where the fiber crosses the gradient axis ($\varphi = \pm\pi/2$). $C = 0$: spinning about
+    the vorticity axis (log rolling); $C = \infty$: tumbling in the shear plane. `direction` `(..., 3)` need not be unit; $C \ge 0$.
     """
     p = jnp.asarray(direction)
     rho = jnp.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2)
@@ -149,7 +149,10 @@ def orbit_constant(direction, aspect_ratio):
 
 
 def aspect_ratio_from_period(period_strain):
-    """Jeffery's effective aspect ratio $r_e \\ge 1$ from the full-revolution period $\\dot\\gamma T = 2\\pi(r_e + 1/r_e)$."""
+    """Jeffery's effective aspect ratio $r_e \\ge 1$ from the full-revolution period.
+
+    Inverts $\\dot\\gamma T = 2\\pi(r_e + 1/r_e)$; `period_strain` is $\\dot\\gamma T$ (dimensionless).
+    """
     tau = jnp.asarray(period_strain) / (2 * jnp.pi)
     return 0.5 * (tau + jnp.sqrt(jnp.maximum(tau**2 - 4.0, 0.0)))
 

@@ -6,7 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ..flow import simple_shear
-from ..hydro._api import as_hydrodynamics
+from ..hydro import as_hydrodynamics
 from ._kinematics import aspect_ratio_from_period
 from ._stress import _map, intrinsic_quantities
 

@@ -16,7 +16,8 @@ def mean_curvature(positions):
     """Mean Menger curvature (1/length) of the interior beads of positions `(..., N, 3)`, N ≥ 3 → `(...)`.
 
     Bead $i$'s curvature is that of the circle through beads $i-1, i, i+1$:
-    $\\kappa_i = 2\\lvert r_{i-1}\\times r_i\\rvert / (\\lvert r_{i-1}\\rvert \\lvert r_i\\rvert \\lvert r_{i-1} + r_i\\rvert)$
+    $\\kappa_i = 2\\lvert r_{i-1}\\times r_i\\rvert /
+    (\\lvert r_{i-1}\\rvert \\lvert r_i\\rvert \\lvert r_{i-1} + r_i\\rvert)$
     (exact for beads on a circular arc; 0 for a straight chain, with a finite gradient there).
     """
     r = positions[..., 1:, :] - positions[..., :-1, :]

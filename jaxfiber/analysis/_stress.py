@@ -26,10 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics._flexible import FlexibleFiber
-from ..dynamics._rigid import RigidFiber
+from ..dynamics import FlexibleFiber, RigidFiber
 from ..flow import LinearFlow
-from ..hydro._levels import sym0
+from ..hydro import sym0
 from ._kinematics import period_average, rotation_angle, rotation_period
 
 # ----------------------------------------------------------------------------------------------------------

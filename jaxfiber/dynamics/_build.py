@@ -5,12 +5,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..energy._elastic import Bend, Stretch, Twist
-from ..energy._external import BodyForce, ExcludedVolume
-from ..forces._non_slip import NonSlip, non_slip_tangents
-from ..geometry._shapes import frames_along_bonds, rest_rotations
-from ..geometry._states import FiberState, RigidState
-from ..hydro._api import as_hydrodynamics
+from ..energy import Bend, BodyForce, ExcludedVolume, Stretch, Twist
+from ..forces import NonSlip, non_slip_tangents
+from ..geometry import FiberState, RigidState, frames_along_bonds, rest_rotations
+from ..hydro import as_hydrodynamics
 from ._flexible import FlexibleFiber
 from ._rigid import RigidFiber
 

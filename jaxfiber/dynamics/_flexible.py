@@ -1,24 +1,13 @@
-r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
+r"""The flexible PSM bead chain as a vector field: an immutable tree of physics terms.
 
 **Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
 body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`) give bead forces
 $F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
 lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
 
-**Non-slip between neighbours** (`NonSlip`): an exact holonomic constraint. Each bond $b$ has a mid-frame
-$q^{mid}_b = q_b \otimes (q_b^{-1} q_{b+1})^{1/2}$, half way between its two beads; the bond direction seen from the
-mid-frame is fixed at its rest value $d_b$: $g_b = (t_{1}\cdot\hat r_b, t_{2}\cdot\hat r_b) = 0$ with
-$t_{1,2} = R(q^{mid}_b) e'_{1,2}$, $e'_{1,2} \perp d_b$. Its rate form is $J u = 0$: the bond turns with its
-mid-frame, i.e. with the mean angular velocity $(\omega_b + \omega_{b+1})/2$ of its beads to first order in their
-relative rotation (physics.md §1.3); axial stretching is left to $k_s$ and relative spin about the bond to $k_t$.
-It is enforced with Lagrange multipliers in the mobility solve: $f = f^{el} + J^T\lambda$,
-$\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + \kappa g)$, with a weak drift correction of rate $\kappa$
-(`relaxation_rate`, 1/time) that only acts on integration error ($g = 0$ is kept exactly in continuous time).
-
-**Rigid fiber** (`RigidFiber`): 6 degrees of freedom (centre, orientation); its motion is the rigid-body response of
-the hydrodynamics level.
-
-Which effects exist is the structure of the tree: an absent term is absent from the compiled program.
+The bonds follow the beads' rotation through the exact non-slip constraint (`jaxfiber.forces.NonSlip`), enforced
+with Lagrange multipliers in the mobility solve. Which effects exist is the structure of the tree: an absent term is
+absent from the compiled program.
 """
 
 from __future__ import annotations
@@ -27,12 +16,11 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from ..energy._base import AbstractEnergy
+from ..energy import AbstractEnergy
 from ..flow import LinearFlow, quiescent
 from ..forces import NonSlip, generalized_forces
-from ..geometry._quaternion import multiply, normalize
-from ..geometry._states import FiberState
-from ..hydro._levels import AbstractHydrodynamics, spd_solve
+from ..geometry import FiberState, multiply, normalize
+from ..hydro import AbstractHydrodynamics, spd_solve
 
 
 class BeadDynamics(eqx.Module):

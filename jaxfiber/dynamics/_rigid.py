@@ -7,10 +7,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..flow import LinearFlow, quiescent
-from ..geometry._quaternion import multiply, normalize, rotate, to_matrix
-from ..geometry._states import RigidState
-from ..hydro._body_frame import BodyFrameResponse, body_frame_response
-from ..hydro._levels import AbstractHydrodynamics, RigidBodyResult
+from ..geometry import RigidState, multiply, normalize, rotate, to_matrix
+from ..hydro import AbstractHydrodynamics, BodyFrameResponse, RigidBodyResult, body_frame_response
 
 
 class RigidFiber(eqx.Module):

@@ -25,7 +25,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from ..geometry._quaternion import conjugate, multiply, to_rotation_vector
+from ..geometry import conjugate, multiply, to_rotation_vector
 from ._base import AbstractEnergy, scalar_param
 
 

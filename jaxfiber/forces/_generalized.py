@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..geometry._quaternion import multiply
+from ..geometry import multiply
 
 
 def rotated(phi, q):

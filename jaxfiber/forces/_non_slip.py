@@ -1,9 +1,4 @@
-r"""Fiber models: the flexible PSM bead chain and the rigid fiber, as immutable trees of physics terms.
-
-**Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
-body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`) give bead forces
-$F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
-lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
+r"""The exact non-slip constraint between neighbouring beads, and its value and Jacobian.
 
 **Non-slip between neighbours** (`NonSlip`): an exact holonomic constraint. Each bond $b$ has a mid-frame
 $q^{mid}_b = q_b \otimes (q_b^{-1} q_{b+1})^{1/2}$, half way between its two beads; the bond direction seen from the
@@ -15,10 +10,7 @@ It is enforced with Lagrange multipliers in the mobility solve: $f = f^{el} + J^
 $\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + \kappa g)$, with a weak drift correction of rate $\kappa$
 (`relaxation_rate`, 1/time) that only acts on integration error ($g = 0$ is kept exactly in continuous time).
 
-**Rigid fiber** (`RigidFiber`): 6 degrees of freedom (centre, orientation); its motion is the rigid-body response of
-the hydrodynamics level.
-
-Which effects exist is the structure of the tree: an absent term is absent from the compiled program.
+The constraint is solved together with the mobility in `jaxfiber.dynamics.FlexibleFiber.dynamics`.
 """
 
 from __future__ import annotations
@@ -29,8 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..geometry._quaternion import conjugate, multiply, normalize, rotate
-from ..geometry._shapes import frame_along
+from ..geometry import conjugate, frame_along, multiply, normalize, rotate
 from ._generalized import rotated
 
 
@@ -71,10 +62,6 @@ class NonSlip(eqx.Module):
         t = self.tangents.astype(positions.dtype)
         g = jax.vmap(self._bond_residual)(positions[:-1], positions[1:], q[:-1], q[1:], t)
         return g.reshape(-1)
-
-    def jacobian(self, positions, orientations):
-        """$J$ `(2(N-1), 6N)`: rate of $g$ per bead velocity (first 3N) and angular velocity (last 3N)."""
-        return self.residual_and_jacobian(positions, orientations)[1]
 
     def residual_and_jacobian(self, positions, orientations):
         """$(g, J)$ in one pass: each bond's value and 2×12 block from one reverse pass of $g_b$ (two cotangents)

@@ -11,6 +11,7 @@ from ._quaternion import (
     to_rotation_vector as to_rotation_vector,
 )
 from ._shapes import (
+    frame_along as frame_along,
     frames_along_bonds as frames_along_bonds,
     helix_positions as helix_positions,
     rest_rotations as rest_rotations,

@@ -15,4 +15,7 @@ from ._levels import (
     FreeDrain as FreeDrain,
     MobilityResult as MobilityResult,
     RigidBodyResult as RigidBodyResult,
+    spd_solve as spd_solve,
+    sym0 as sym0,
 )
+from ._linalg import LoopBatchedLU as LoopBatchedLU

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import lineax as lx
 from jax.custom_batching import custom_vmap
-from lineax._solver.misc import pack_structures, ravel_vector, unravel_solution
+from lineax.internal import pack_structures, ravel_vector, unravel_solution
 
 
 def _lax_cholesky(a):

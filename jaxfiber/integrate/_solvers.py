@@ -13,7 +13,7 @@ import diffrax as dfx
 import optimistix as optx
 
 from .._misc import nearest
-from ..hydro._linalg import LoopBatchedLU
+from ..hydro import LoopBatchedLU
 
 
 @dataclasses.dataclass(frozen=True)

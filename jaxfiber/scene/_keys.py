@@ -97,7 +97,9 @@ SCENE_KEYS: dict[str, Key] = {
         "Give the moduli or the stiffnesses, not both.",
         **_POS,
     ),
-    "fiber.shear_modulus": Key("float", "force/length²", "Shear modulus G (default E/(2(1+ν)) = E/2.6, Poisson ratio ν = 0.3).", **_POS),
+    "fiber.shear_modulus": Key(
+        "float", "force/length²", "Shear modulus G (default E/(2(1+ν)) = E/2.6, Poisson ratio ν = 0.3).", **_POS
+    ),
     "fiber.stretch_stiffness": Key("float", "force/length", "Bond stretching stiffness k_s.", **_POS),
     "fiber.bend_stiffness": Key("float", "force·length", "Bending stiffness k_b.", **_POS),
     "fiber.twist_stiffness": Key("float", "force·length", "Twisting stiffness k_t.", **_POS),
