@@ -138,7 +138,8 @@ def orbit_constant(direction, aspect_ratio):
     $d\ln\tan\theta/d\varphi = -\tfrac12 d\ln(1 - B\cos2\varphi)/d\varphi$, so
     $\tan\theta\,(r_e^2\sin^2\varphi + \cos^2\varphi)^{1/2}$ is conserved; dividing by $r_e$ makes
     $C = \tan\theta$ where the fiber crosses the gradient axis ($\varphi = \pm\pi/2$). $C = 0$: spinning about
-    the vorticity axis (log rolling); $C = \infty$: tumbling in the shear plane. `direction` `(..., 3)` need not be unit; $C \ge 0$.
+    the vorticity axis (log rolling); $C = \infty$: tumbling in the shear plane. `direction` `(..., 3)` need not
+    be unit; $C \ge 0$.
     """
     p = jnp.asarray(direction)
     rho = jnp.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2)

@@ -111,6 +111,27 @@ class FlexibleFiber(eqx.Module):
             stresslets=stresslets,
         )
 
+    def diagnostics(self, state: FiberState) -> dict:
+        """What a saved state records: `{dataset name: array}` (names as in the trajectory file).
+
+        `positions`, `orientations`, `velocities`, `angular_velocities`, `hydrodynamic_forces`,
+        `hydrodynamic_torques` `(N, 3)`/`(N, 4)`, `stresslets` `(N, 3, 3)` (force·length), and `forces/<term>`,
+        `torques/<term>` for every energy term and the non-slip constraint (force, force·length).
+        """
+        d = self.dynamics(state)
+        out = {
+            "positions": state.positions,
+            "orientations": state.orientations,
+            "velocities": d.velocities,
+            "angular_velocities": d.angular_velocities,
+            "hydrodynamic_forces": d.hydrodynamic_forces,
+            "hydrodynamic_torques": d.hydrodynamic_torques,
+            "stresslets": d.stresslets,
+        }
+        out.update({f"forces/{k}": v for k, v in d.forces.items()})
+        out.update({f"torques/{k}": v for k, v in d.torques.items()})
+        return out
+
     def vector_field(self, t, state: FiberState) -> FiberState:
         """$d(x, q)/dt$: bead velocities and $\\dot q = \\tfrac12(0,\\omega)\\otimes q$."""
         d = self.dynamics(state)

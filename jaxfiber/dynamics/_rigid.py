@@ -74,6 +74,33 @@ class RigidFiber(eqx.Module):
         a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
         return self.hydrodynamics.rigid_body(x, flow, a, eta, force, torque, check=False)
 
+    def diagnostics(self, state: RigidState) -> dict:
+        """What a saved state records: `{dataset name: array}` (names as in the trajectory file).
+
+        The body's `center` (3,) and `orientation` (4,), its `velocity`, `angular_velocity` and particle
+        `stresslet` (3, 3) (force·length); per bead `positions`, `orientations` (every bead carries the body's),
+        `hydrodynamic_forces`, `hydrodynamic_torques` and `stresslets`; with a body force, `forces/body_force`
+        (force) and `torques/body_force` (zero).
+        """
+        x = self.bead_positions(state)
+        r = self.response(state)
+        out = {
+            "center": state.center,
+            "orientation": state.orientation,
+            "positions": x,
+            "orientations": jnp.broadcast_to(state.orientation, (x.shape[0], 4)),
+            "velocity": r.velocity,
+            "angular_velocity": r.angular_velocity,
+            "stresslet": r.stresslet,
+            "hydrodynamic_forces": r.bead_forces,
+            "hydrodynamic_torques": r.bead_torques,
+            "stresslets": r.bead_stresslets,
+        }
+        if self.body_force is not None:
+            out["forces/body_force"] = jnp.broadcast_to(self.body_force.astype(x.dtype), x.shape)
+            out["torques/body_force"] = jnp.zeros_like(x)
+        return out
+
     def vector_field(self, t, state: RigidState) -> RigidState:
         """$d(x_c, q)/dt = (U, \\tfrac12(0, \\Omega)\\otimes q)$."""
         r = self.response(state)
