@@ -1,5 +1,6 @@
 """The `jaxfiber` command line: run, plot, scene; one-line errors (exit 2); the default scene."""
 
+import argparse
 import subprocess
 import sys
 import time
@@ -115,3 +116,33 @@ def test_default_scene_runs_from_the_command_line(tmp_path):
     assert attrs["orbit_class"] in ("springy_rotation", "s_turn")
     assert attrs["mean_n1"] > 0 and attrs["mean_intrinsic_viscosity"] < float(rigid["mean_intrinsic_viscosity"])
     assert np.isinf(attrs["orbit_constant"])  # it starts and stays in the shear plane
+
+
+def test_every_subcommand_help_lists_all_its_options(capsys):
+    from jaxfiber.cli._main import SUBCOMMANDS, parser
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["scene", "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert all(option in text for option in ("--show-default", "--keys", "--list"))
+    subparsers = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(subparsers.choices) == set(SUBCOMMANDS)
+    for name, sub in subparsers.choices.items():
+        text = sub.format_help()
+        for action in sub._actions:
+            for option in action.option_strings:
+                assert option in text, f"`jaxfiber {name} --help` does not list {option}"
+
+
+def test_interrupted_run_prints_the_resume_command(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "my run.h5"
+
+    def interrupted(scene, output, **kwargs):
+        out.write_bytes(b"")  # the file exists: what was committed is in it
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(jf.apps, "run_scene", interrupted)
+    assert main(["run", "rigid_shear", "-o", str(out)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == f"jaxfiber: interrupted; continue with `jaxfiber run rigid_shear -o '{out}' --resume`"

@@ -9,11 +9,11 @@ import pytest
 from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
-import jaxfiber.apps._run as run_module
+import jaxfiber.apps._run_segments as run_module
 import jaxfiber.integrate._simulate as integrate
-from jaxfiber.apps._run import _diagnostics
+from jaxfiber.apps._run_segments import batch_diagnostics
 from jaxfiber.integrate import simulate
-from jaxfiber.io._files import TrajectoryFile
+from jaxfiber.io import TrajectoryFile
 from jaxfiber.scene._scene import scene_from_toml
 
 EXACT = 1e-12
@@ -104,7 +104,7 @@ def test_output_equals_the_in_memory_solution(tiny_run):
     # segment boundary (a batch of segment size, so the compiled diagnostics are reused) ...
     rows = slice(2, 6)
     batch = jf.FiberState(jnp.asarray(out["positions"][rows]), jnp.asarray(out["orientations"][rows]))
-    again = _diagnostics(model, batch)
+    again = batch_diagnostics(model, batch)
     for name in (
         "velocities",
         "angular_velocities",
@@ -223,3 +223,39 @@ def test_rigid_run_writes_center_orientation_and_bead_data(tmp_path):
     assert np.allclose(out["positions"].mean(axis=1), out["center"], atol=EXACT)
     assert np.array_equal(out["forces"]["body_force"][0], np.tile([0.0, -1.0, 0.0], (3, 1)))
     assert out["center"][-1, 1] < out["center"][0, 1]  # it sediments along the force
+
+
+def test_xarray_reads_named_dimensions_with_time_as_coordinate(tiny_run):
+    """The dimension scales name every axis for netCDF readers; `read_output` does not see the label scales."""
+    xarray = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    result, out, _ = tiny_run
+    with xarray.open_dataset(result.path, engine="h5netcdf") as ds:
+        assert ds["positions"].dims == ("time", "bead", "xyz") and ds["positions"].shape == (9, 3, 3)
+        assert ds["orientations"].dims == ("time", "bead", "quaternion")
+        assert ds["stresslets"].dims == ("time", "bead", "row", "col")
+        assert ds["particle_stresslet"].dims == ("time", "row", "col") and ds["angle"].dims == ("time",)
+        assert "time" in ds.coords and np.array_equal(ds["time"].values, out["time"])
+        assert list(ds["xyz"].values) == ["x", "y", "z"] and list(ds["quaternion"].values) == ["w", "x", "y", "z"]
+        assert np.array_equal(ds["bead"].values, np.arange(3))
+        np.testing.assert_array_equal(ds["positions"].values, out["positions"])
+    with xarray.open_dataset(result.path, engine="h5netcdf", group="forces") as forces:
+        assert forces["bend"].dims == ("time", "bead", "xyz")
+    assert not {"bead", "xyz", "quaternion", "row", "col"} & set(out)
+    assert set(out["attrs"]["units"]) == {name for name in out if name not in ("attrs", "forces", "torques")} | {
+        f"{g}/{t}" for g in ("forces", "torques") for t in out[g]
+    }
+
+
+def test_create_or_refuse_is_the_one_overwrite_rule(tmp_path):
+    path = tmp_path / "out.h5"
+    assert jf.io.check_new_output(path) == str(path)
+    jf.io.create_or_refuse(path).close()
+    with pytest.raises(FileExistsError, match=r"already exists; pass force=True \(CLI: --force\) to overwrite it\.$"):
+        jf.io.create_or_refuse(path)
+    with pytest.raises(FileExistsError, match=r"or resume=True \(CLI: --resume\) to continue it"):
+        jf.io.check_new_output(path, resumable=True)
+    with jf.io.create_or_refuse(path, force=True) as f:
+        assert "created" in f.attrs
+    with pytest.raises(FileNotFoundError, match="no folder"):
+        jf.io.create_or_refuse(tmp_path / "missing" / "out.h5")

@@ -6,25 +6,30 @@ import os
 
 import numpy as np
 
-from ..io._files import read_output
-from ..scene._scene import scene_from_toml
+from ..io import read_output
+from ..scene import scene_from_toml
 
 N_SNAPSHOTS = 8
 
 
 def end_to_end(positions: np.ndarray) -> np.ndarray:
-    """End-to-end vectors `(n, 3)` (last bead minus first) of a trajectory `(n, N, 3)`."""
+    """End-to-end vectors `(n, 3)` (length; last bead minus first) of a trajectory `(n, N, 3)` (length)."""
     return positions[:, -1] - positions[:, 0]
 
 
 def plot_output(path, out_png, *, snapshots: int = N_SNAPSHOTS, dpi: int = 130) -> str:
     """Write a two-panel PNG of the trajectory in `path`.
 
-    Left: about `snapshots` evenly spaced saved shapes projected on the x–y (shear) plane, beads
-        drawn as circles
-    of radius a, coloured by time. Right: orientation angle φ of the end-to-end vector in the x–y
-        plane (unwrapped, in units of π) against strain γ̇t (time for flows without a rate), and the
-        end-to-end distance over the rest contour length on a twin axis.
+    Left: about `snapshots` evenly spaced saved shapes projected on the x–y (shear) plane (length), beads drawn
+    as circles of radius a, coloured by strain γ̇t (1; time for flows without a rate), and the most bent state.
+    Right: orientation angle φ of the end-to-end vector in the x–y plane (unwrapped, in units of π) against
+    strain, and the end-to-end distance over the rest contour length (N − 1)(2a + gap) (1) on a twin axis.
+
+    Args:
+        path: trajectory file (`jaxfiber run`).
+        out_png: PNG to write.
+        snapshots: number of evenly spaced shapes drawn.
+        dpi: resolution (dots per inch).
 
     Returns:
         `out_png`.

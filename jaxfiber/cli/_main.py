@@ -9,8 +9,9 @@
 
 This entry point is the one place outside tests and notebooks that changes JAX's configuration: it
 enables float64, which simulations need (see the package docstring), and runs CPU kernels single-threaded
-unless `XLA_FLAGS` / `OPENBLAS_NUM_THREADS` are set (`prefer_single_threaded_cpu`). Errors print one line and exit
-with status 2; a simulation that fails exits with status 1.
+unless `XLA_FLAGS` / `OPENBLAS_NUM_THREADS` are set (`prefer_single_threaded_cpu`). Exit statuses are those of
+`_codes`: errors print one line and exit with 2, a failed simulation exits with 1, Ctrl-C with 130 (`jaxfiber run`
+then prints the command that resumes it).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ SUBCOMMANDS = {"run": _run, "plot": _plot, "scene": _scene, "study": _study, "fi
 """Each subcommand's module: `add_parser(subparsers)` and `handle(args) -> exit status`."""
 
 
-def _parser() -> argparse.ArgumentParser:
+def parser() -> argparse.ArgumentParser:
+    """The `jaxfiber` argument parser, one subparser per entry of `SUBCOMMANDS`."""
     p = argparse.ArgumentParser(prog="jaxfiber", description="Bead-chain fibers in Stokes flow.")
     sub = p.add_subparsers(dest="command", required=True, metavar="{" + ",".join(SUBCOMMANDS) + "}")
     for module in SUBCOMMANDS.values():
@@ -46,20 +48,23 @@ def prefer_single_threaded_cpu() -> None:
         os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
 
 
-def main(argv=None) -> int:
-    """Entry point of the `jaxfiber` command; returns the exit status."""
-    args = _parser().parse_args(argv)
+def configure_jax() -> None:
+    """Single-threaded CPU kernels (`prefer_single_threaded_cpu`) and float64, which simulations need; the library
+    itself never does this."""
     prefer_single_threaded_cpu()
     import jax
 
-    jax.config.update("jax_enable_x64", True)  # simulations need float64; the library itself never does this
+    jax.config.update("jax_enable_x64", True)
+
+
+def main(argv=None) -> int:
+    """Entry point of the `jaxfiber` command; returns the exit status."""
+    args = parser().parse_args(argv)
+    configure_jax()
     try:
         return SUBCOMMANDS[args.command].handle(args)
-    except KeyboardInterrupt:
-        print(
-            "jaxfiber: interrupted; continue with `jaxfiber run SCENE -o OUT.h5 --resume`",
-            file=sys.stderr,
-        )
+    except KeyboardInterrupt:  # a handler that can say how to continue catches it itself
+        print(f"jaxfiber: {args.command} interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (ValueError, OSError) as e:
         print(f"jaxfiber: error: {e}", file=sys.stderr)

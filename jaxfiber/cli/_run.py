@@ -1,14 +1,21 @@
-"""`jaxfiber run`: simulate a scene and write an HDF5 trajectory."""
+"""`jaxfiber run`: simulate a scene and write an HDF5 trajectory (resumable after Ctrl-C)."""
 
 from __future__ import annotations
 
+import os
+import shlex
 import sys
 
-from ._codes import EXIT_FAILED_RUN, EXIT_OK
+from ._codes import EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_OK
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("run", help="simulate a scene and write an HDF5 trajectory")
+    p = sub.add_parser(
+        "run",
+        help="simulate a scene and write an HDF5 trajectory",
+        description="Simulate a scene segment by segment into an HDF5 trajectory file; Ctrl-C keeps what was "
+        "computed, and --resume continues it.",
+    )
     p.add_argument("scene", nargs="?", help="scene TOML file or bundled scene name (default: the default scene)")
     p.add_argument("-o", "--output", help="HDF5 output file (default: the scene's output.path)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in the output file")
@@ -16,12 +23,24 @@ def add_parser(sub) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
 
 
+def resume_command(scene: str | None, output: str) -> str:
+    """The command line that continues an interrupted run of `scene` (None: the default scene) into `output`."""
+    words = ["jaxfiber", "run", *([scene] if scene else []), "-o", output, "--resume"]
+    return " ".join(shlex.quote(w) for w in words)
+
+
 def handle(args) -> int:
     from ..apps import run_scene
     from ..scene import default_scene, load_scene
 
     scene = load_scene(args.scene) if args.scene else default_scene()
-    result = run_scene(scene, args.output, resume=args.resume, force=args.force, progress=not args.quiet)
+    output = args.output or scene["output.path"]
+    try:
+        result = run_scene(scene, output, resume=args.resume, force=args.force, progress=not args.quiet)
+    except KeyboardInterrupt:
+        hint = f"; continue with `{resume_command(args.scene, output)}`" if os.path.exists(output) else ""
+        print(f"jaxfiber: interrupted{hint}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if not result.ok:
         print(f"jaxfiber: run {result.status}", file=sys.stderr)
         return EXIT_FAILED_RUN

@@ -213,6 +213,10 @@ class TrajectoryFile:
             units={name: unit_of(name) for name in self.dataset_names()},
         )
 
+    def __contains__(self, name: str) -> bool:
+        """Whether the file has the dataset `name` (e.g. `"angle"`, `"forces/bend"`)."""
+        return name in self._f
+
     def __len__(self) -> int:
         """Number of complete saved states."""
         return int(self._f["time"].shape[0]) if "time" in self._f else 0

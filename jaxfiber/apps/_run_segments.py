@@ -1,0 +1,155 @@
+"""The segment loop of a run: integrate one output segment, compute what each saved state records, append it.
+
+Each segment is one `simulate` call from the last saved state over the segment's save times (`SegmentPlan`).
+Its states go to the host in one transfer; their diagnostics (`model.diagnostics`, vmapped over the segment, with
+the same batch size every time so they compile once) and the rheology rows are appended to the file with the
+save times. A solver failure keeps the finite states before it and ends the loop with a `"failed: …"` status.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..analysis._stress import continued_angle, saved_rheology_rows
+from ..integrate import last_finite_index, result_message, simulate
+from ..io import TrajectoryFile, unit_of
+from ._progress import Progress
+from ._run_plan import SegmentPlan, Start
+
+
+@eqx.filter_jit
+def batch_diagnostics(model, ys) -> dict:
+    """`model.diagnostics` (the datasets besides `time`, units as in `jaxfiber.io.UNITS`) of a batch of states
+    `ys` (leading axis)."""
+    return jax.vmap(model.diagnostics)(ys)
+
+
+def shear_rate(model) -> float:
+    """$\\dot\\gamma = L_{xy}$ of the model's flow (1/time); 0 without a flow."""
+    return 0.0 if model.flow is None else float(model.flow.velocity_gradient[0, 1])
+
+
+def rheology_rows(model, rows: dict, previous_angle) -> dict:
+    """Particle stresslet (force·length), [η], [N1], [N2] (1) and the end-to-end angle (rad), continued from
+    `previous_angle`, of the rows about to be appended (host NumPy)."""
+    out = saved_rheology_rows(
+        rows["positions"],
+        rows["hydrodynamic_forces"],
+        rows["stresslets"],
+        viscosity=model.viscosity,
+        bead_radius=model.bead_radius,
+        shear_rate=shear_rate(model),
+    )
+    out["angle"] = continued_angle(rows["positions"], previous_angle)
+    return out
+
+
+def _row(tree, index):
+    """State `index` of a batch of host (NumPy) states, as device arrays."""
+    return jax.tree.map(lambda a: jnp.asarray(a[index]), tree)
+
+
+def _first_rows(tree, k):
+    """States 0…k of a host batch, the later (possibly non-finite) ones replaced by state 0.
+
+    The batch keeps its size, so the diagnostics never recompile for a failed segment. (Host-side
+    NumPy, like `_row`: eager `jax.numpy` ops would each compile once per process.)
+    """
+
+    def keep(a):
+        mask = (np.arange(a.shape[0]) <= k).reshape(-1, *[1] * (a.ndim - 1))
+        return jnp.asarray(np.where(mask, a, a[0]))
+
+    return jax.tree.map(keep, tree)
+
+
+def error_message(e: BaseException) -> str:
+    """The first line of an error raised inside the integration (or its type's name)."""
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def incomplete_status(done: int, t: float) -> str:
+    """Status of a run stopped by `max_segments` after `done` segments at time `t`."""
+    return f"incomplete: stopped after {done} segments at t = {t:g}; resume to continue"
+
+
+def failed_status(message: str, ts, t_saved: float) -> str:
+    """Status of a run whose segment over the save times `ts` failed with `message`; `t_saved` is the time of
+    the last saved state (NaN when none is)."""
+    return f"failed: {message} (in the segment t = {ts[0]:g} … {ts[-1]:g}; states up to t = {t_saved:g} are saved)"
+
+
+def status_after(exc: BaseException, t_saved: float) -> str | None:
+    """Status of a run stopped by the exception `exc` (which propagates) with its last saved state at `t_saved`:
+    Ctrl-C is resumable, any other error (a bug, an I/O error) is a failure; None for the others (e.g.
+    `SystemExit`), which leave the status as it was."""
+    if isinstance(exc, KeyboardInterrupt):
+        return f"interrupted at t = {t_saved:g}; resume to continue"
+    if isinstance(exc, Exception):
+        return f"failed: {type(exc).__name__}: {exc}"
+    return None
+
+
+def progress_detail(t: float, duration: float) -> str:
+    """The progress bar's simulated time, `t = x/y` (time)."""
+    return f"t = {t:.4g}/{duration:.4g}"
+
+
+class SegmentLoop:
+    """Integrates the segments of `plan` from `start` and appends each to `f`.
+
+    Its counters (`steps`, `rejected_steps` over all runs of the file; `done`, segments integrated here) stay
+    readable when the loop stops on an exception.
+    """
+
+    def __init__(self, problem, f: TrajectoryFile, plan: SegmentPlan, start: Start, bar: Progress):
+        self.model, self.kwargs = problem.model, problem.options.as_kwargs()
+        self.f, self.plan, self.bar = f, plan, bar
+        self.first, self.y = start.segment, start.y
+        self.steps, self.rejected_steps, self.done = start.steps, start.rejected_steps, 0
+
+    def run(self, max_segments: int | None = None) -> str:
+        """Integrate every remaining segment (at most `max_segments`); the run's status."""
+        plan = self.plan
+        for j in range(self.first, plan.n_segments):
+            if max_segments is not None and self.done >= max_segments:
+                return incomplete_status(self.done, plan.start_time(j))
+            ok, message = self.segment(j)
+            if not ok:
+                return failed_status(message, plan.times(j), plan.saved_time(len(self.f)))
+            self.done += 1
+            t = plan.end_time(j)
+            self.bar.update(t, progress_detail(t, plan.duration))
+        return "successful"
+
+    def segment(self, j: int) -> tuple[bool, str]:
+        """Integrate segment `j` and append its states: `(ok, message)`; a failure keeps the finite states."""
+        ts, n_new = self.plan.times(j), self.plan.n_new(j)
+        try:
+            sol = simulate(self.model, self.y, ts, **self.kwargs)
+            ok, message = result_message(sol)
+            self.steps += int(sol.num_steps)
+            self.rejected_steps += int(sol.num_rejected_steps)
+            k = n_new if ok else min(last_finite_index(sol), n_new)
+            host = jax.tree.map(np.asarray, sol.ys)  # one transfer per segment
+            first = 0 if j == 0 else 1  # the start of a later segment is already in the file
+            if k >= first:
+                self._append(host, ts, first, k)
+            if ok:
+                self.y = _row(host, n_new)
+        except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
+            return False, error_message(e)
+        return ok, message
+
+    def _append(self, host, ts, first: int, k: int) -> None:
+        f = self.f
+        ys = _first_rows(host, k)
+        rows = {name: np.asarray(a)[first : k + 1] for name, a in batch_diagnostics(self.model, ys).items()}
+        previous = f.row("angle", len(f) - 1) if len(f) and "angle" in f else None
+        rows.update(rheology_rows(self.model, rows, previous))
+        rows["time"] = ts[first : k + 1]
+        f.append(rows, units={name: unit_of(name) for name in rows})
