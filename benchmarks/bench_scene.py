@@ -1,16 +1,18 @@
 """Benchmark: one right-hand-side evaluation and one full rotation of the default scene, per level.
 
-The default scene (`jaxfiber.default_scene()`: a flexible fiber of 10 touching beads, E = 500, simple shear
-γ̇ = 1, started 0.3 rad from the flow axis, tsit5 at rtol 1e-6 / atol 1e-8, 60 time units = one rotation) is
-built with `jaxfiber.build` at its own level (FTS) and, for comparison, at free drain and FT. For each level:
+The default scene (`jf.scene.default_scene()`: a flexible fiber of 10 touching beads of radius 1 (length),
+E = 500 (force/length²), simple shear γ̇ = 1 (1/time), started 0.3 rad from the flow axis, tsit5 at rtol 1e-6 /
+atol 1e-8, 60 time units = one rotation) is built with `jf.scene.build` at its own level (FTS) and, for comparison,
+at free drain and FT. For each level:
 
 * ``vector_field``: one evaluation of `model.vector_field(t, state)` at the initial state (elastic forces by
   `jax.grad`, mobility solve, non-slip multipliers);
-* ``rotation``: `simulate` over the scene's save times (one full rotation), checked to complete a revolution
-  (`_rheology.trajectory_rheology` gives its period) before it is timed.
+* ``rotation``: `jf.integrate.simulate` over the scene's save times (one full rotation), checked to complete a
+  revolution (`jf.analysis.trajectory_rheology` gives its period γ̇T, 1) before it is timed.
 
 Both are compiled apart (`jax.jit(fn).lower(*args).compile()`, the model's arrays passed as arguments), warmed up
-once and timed `--repeats` times (median and min). Records go to ``benchmarks/results/bench_scene.jsonl``.
+once and timed `--repeats` times (median and min, wall seconds). Records go to
+``benchmarks/results/bench_scene.jsonl``.
 
 Usage::
 
@@ -46,8 +48,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import analysis as rh  # noqa: E402
-from jaxfiber.integrate import result_message
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_scene.jsonl"
 LEVELS = ("free_drain", "ft", "fts")
@@ -85,15 +85,15 @@ def run_level(level, repeats, env, log):
     log(rec)
 
     def rotation(params, y0, ts):
-        return jf.simulate(eqx.combine(params, static), y0, ts, **options)
+        return jf.integrate.simulate(eqx.combine(params, static), y0, ts, **options)
 
     info = {}
 
     def check_rotation(sol):
-        ok, msg = result_message(sol)
+        ok, msg = jf.integrate.result_message(sol)
         if not ok:
             raise SystemExit(f"{level}: the default scene failed: {msg}")
-        r = rh.trajectory_rheology(model, np.asarray(sol.ts), sol.ys)
+        r = jf.analysis.trajectory_rheology(model, np.asarray(sol.ts), sol.ys)
         if not np.isfinite(r["period"]):
             raise SystemExit(f"{level}: no full revolution in {float(ts[-1])} time units")
         info.update(period=r["period"], steps=int(sol.num_steps), rejected=int(sol.num_rejected_steps))

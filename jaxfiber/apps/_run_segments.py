@@ -15,7 +15,7 @@ import numpy as np
 
 from ..analysis._stress import continued_angle, saved_rheology_rows
 from ..integrate import last_finite_index, result_message, simulate
-from ..io import TrajectoryFile, unit_of
+from ..io import TrajectoryFile
 from ._progress import Progress
 from ._run_plan import SegmentPlan, Start
 
@@ -152,4 +152,4 @@ class SegmentLoop:
         previous = f.row("angle", len(f) - 1) if len(f) and "angle" in f else None
         rows.update(rheology_rows(self.model, rows, previous))
         rows["time"] = ts[first : k + 1]
-        f.append(rows, units={name: unit_of(name) for name in rows})
+        f.append(rows)  # units from the file schema, `jaxfiber.io.UNITS`
