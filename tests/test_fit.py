@@ -1,22 +1,23 @@
 """Fitting: gradients through the solve against finite differences, parameter recovery, honest noisy fits, errors.
 
 One scene structure (a 5-bead helical fiber in shear, free drain) serves every fit here, so the objective and the
-L-BFGS step compile once for the whole module (the trace counters check it). A helical rest shape makes the
+L-BFGS step compile once for the whole module (`eqx.debug.get_num_traces` checks it). A helical rest shape makes the
 twisting stiffness matter: in shear the helix is bent *and* twisted.
 """
 
 import math
 
+import equinox as eqx
 import numpy as np
 import pytest
 
 import jaxfiber as jf
-from jaxfiber.apps import _fit
+from jaxfiber.apps import _fit_objective
+from jaxfiber.apps._fit_parameters import canonical_parameters
+from jaxfiber.apps._fit_targets import prepare_target
 from jaxfiber.cli import main
-from jaxfiber.geometry._shapes import straight_positions
-from jaxfiber.io._files import TrajectoryFile, read_fit
-from jaxfiber.scene._build import build
-from jaxfiber.scene._scene import scene_from_dict, scene_from_toml
+from jaxfiber.io import TrajectoryFile, read_fit
+from jaxfiber.scene import build, scene_from_dict, scene_from_toml
 
 FD_RTOL = 1e-5  # gradient vs central differences (float64, tight solver tolerances)
 FD_STEP = 1e-4  # in log-stiffness
@@ -49,9 +50,14 @@ def helix_scene(level="free_drain", **elastic):
 
 def trajectory(scene):
     problem = build(scene)
-    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
-    sol = jf.simulate(model, y0, ts, **kw)
-    return ts, np.asarray(sol.ys.positions)
+    return problem.save_times, np.asarray(problem.simulate().ys.positions)
+
+
+def traces():
+    """Traces so far of each compiled program of the fit (`eqx.debug.get_num_traces`)."""
+    programs = {"objective": _fit_objective.objective, "adam": _fit_objective.adam_step}
+    programs["lbfgs"] = _fit_objective.lbfgs_step
+    return {name: eqx.debug.get_num_traces(f) for name, f in programs.items()}
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +69,9 @@ def target():
 @pytest.fixture(scope="module")
 def bend_fit(target):
     """k_b alone from 3× too stiff (L-BFGS), with the trace counts of this first fit."""
-    before = dict(_fit._TRACES)
+    before = traces()
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
-    result = _fit.fit(
+    result = jf.apps.fit(
         start,
         target,
         ("k_b",),
@@ -74,7 +80,7 @@ def bend_fit(target):
         max_iterations=40,
         progress=False,
     )
-    return result, {k: _fit._TRACES[k] - before[k] for k in before}
+    return result, {k: n - before[k] for k, n in traces().items()}
 
 
 def _fd_check(level, target_positions):
@@ -84,14 +90,14 @@ def _fd_check(level, target_positions):
         -0.2,
         0.25,
     ]
-    value, grad, names = _fit.trajectory_loss(scene, target_positions, log_k)
+    value, grad, names = jf.apps.trajectory_loss(scene, target_positions, log_k)
     assert names == ("stretch", "bend", "twist")
     assert float(value) > 0
     for i in range(3):
         e = np.zeros(3)
         e[i] = FD_STEP
-        up = float(_fit.trajectory_loss(scene, target_positions, log_k + e)[0])
-        down = float(_fit.trajectory_loss(scene, target_positions, log_k - e)[0])
+        up = float(jf.apps.trajectory_loss(scene, target_positions, log_k + e)[0])
+        down = float(jf.apps.trajectory_loss(scene, target_positions, log_k - e)[0])
         fd = (up - down) / (2 * FD_STEP)
         assert abs(float(grad[i])) > 1e-9, f"{names[i]}: gradient vanishes, the check would be empty"
         np.testing.assert_allclose(float(grad[i]), fd, rtol=FD_RTOL, err_msg=f"{level}: d loss / d log k_{names[i]}")
@@ -125,9 +131,9 @@ def test_fit_recovers_bend_and_twist_from_a_file_without_recompiling(bend_fit, t
     path = tmp_path / "target.h5"
     with TrajectoryFile.create(path, {"scene": helix_scene().to_toml()}, chunk=5) as f:  # what `jaxfiber run` writes
         f.append({"time": target["time"], "positions": target["positions"]})
-    before = sum(_fit._TRACES.values())
+    before = traces()
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0, "twist_stiffness": 6.0})
-    result = _fit.fit(
+    result = jf.apps.fit(
         start,
         path,
         "k_b,k_t",
@@ -136,7 +142,8 @@ def test_fit_recovers_bend_and_twist_from_a_file_without_recompiling(bend_fit, t
         max_iterations=60,
         progress=False,
     )
-    assert sum(_fit._TRACES.values()) == before, "a different parameter subset must reuse the compiled programs"
+    assert traces() == before, "a different parameter subset must reuse the compiled programs"
+    assert result.n_traces == 0
     assert result.converged, result.status
     assert result.values["bend_stiffness"] == pytest.approx(TRUE["bend_stiffness"], rel=RECOVERY_RTOL)
     assert result.values["twist_stiffness"] == pytest.approx(TRUE["twist_stiffness"], rel=RECOVERY_RTOL)
@@ -152,7 +159,7 @@ def test_fit_of_moduli_recovers_youngs_and_shear_modulus():
     e_true, g_true = 8 * 10.0 / (math.pi * a**3), 4 * 2.0 / (math.pi * a**3)  # k_b = 10, k_t = 2
     ts, x = trajectory(helix_scene(youngs_modulus=e_true, shear_modulus=g_true))
     start = helix_scene(youngs_modulus=3 * e_true, shear_modulus=g_true / 3)
-    result = _fit.fit(
+    result = jf.apps.fit(
         start,
         {"time": ts, "positions": x},
         ("E", "G"),
@@ -177,7 +184,7 @@ def test_noisy_fit_converges_and_reports_the_noise_level(target):
         "positions": target["positions"] + sigma * rng.standard_normal(target["positions"].shape),
     }
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
-    result = _fit.fit(start, noisy, ("bend_stiffness",), optimizer="lbfgs", max_iterations=40, progress=False)
+    result = jf.apps.fit(start, noisy, ("bend_stiffness",), optimizer="lbfgs", max_iterations=40, progress=False)
     assert result.converged, result.status
     # the loss is the mean squared residual in units of a²: about σ² at the optimum, not ~0
     assert 0.5 * sigma**2 < result.final_loss < 1.6 * sigma**2
@@ -187,7 +194,7 @@ def test_noisy_fit_converges_and_reports_the_noise_level(target):
 
 def test_adam_lowers_the_loss_and_saves_its_history(bend_fit, target, tmp_path):
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
-    result = _fit.fit(
+    result = jf.apps.fit(
         start,
         target,
         ("k_b",),
@@ -243,18 +250,38 @@ def test_fit_command_line(bend_fit, target, tmp_path, capsys):
     assert read_fit(out)["attrs"]["iterations"] == 3
 
 
-def test_fit_accepts_a_build_tuple(bend_fit, target):
-    built = build(helix_scene(**{**TRUE, "bend_stiffness": 30.0}))
-    result = _fit.fit(built, target, ("k_b",), optimizer="adam", max_iterations=2, progress=False)
+def test_fit_accepts_a_problem(bend_fit, target):
+    problem = build(helix_scene(**{**TRUE, "bend_stiffness": 30.0}))
+    assert isinstance(problem, jf.integrate.Problem)
+    result = jf.apps.fit(problem, target, ("k_b",), optimizer="adam", max_iterations=2, progress=False)
     assert result.scene is None and result.iterations == 2
     assert float(result.model.energies[1].stiffness) == pytest.approx(result.values["bend_stiffness"])
+
+
+def test_fit_accepts_a_callable_returning_a_scene(bend_fit, target):
+    start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
+    result = jf.apps.fit(lambda: start, target, ("k_b",), optimizer="adam", max_iterations=1, progress=False)
+    assert result.scene is not None and result.iterations == 1
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda p: (p.model, p.y0, p.save_times), "a Scene, a Problem .* or a callable returning either; got tuple"),
+        (lambda p: lambda: (p.model, p.y0, p.save_times), "got function returning tuple"),
+    ],
+)
+def test_fit_refuses_what_is_not_a_scene_or_a_problem(target, make, match):
+    bad = make(build(helix_scene()))
+    with pytest.raises(TypeError, match=match):
+        jf.apps.fit(bad, target, ("k_b",), progress=False)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("loss", ["final_shape", "end_to_end", "curvature"])
 def test_fit_recovers_bend_stiffness_with_shape_measures(target, loss):
     start = helix_scene(**{**TRUE, "bend_stiffness": 30.0})
-    result = _fit.fit(
+    result = jf.apps.fit(
         start,
         target,
         ("k_b",),
@@ -283,14 +310,14 @@ def test_fit_recovers_bend_stiffness_with_shape_measures(target, loss):
 )
 def test_bad_parameter_names(target, params, match):
     with pytest.raises(ValueError, match=match):
-        _fit.fit(helix_scene(), target, params, progress=False)
+        jf.apps.fit(helix_scene(), target, params, progress=False)
 
 
 def test_parameter_of_an_absent_term_is_named():
     scene = helix_scene().replace(**{"effects.twist": False, "fiber.twist_stiffness": None})
     x = np.zeros((5, 5, 3))
     with pytest.raises(ValueError, match="effects.twist = false"):
-        _fit.fit(scene, {"time": 0.5 * np.arange(5), "positions": x}, ("k_t",), progress=False)
+        jf.apps.fit(scene, {"time": 0.5 * np.arange(5), "positions": x}, ("k_t",), progress=False)
 
 
 @pytest.mark.parametrize(
@@ -307,7 +334,7 @@ def test_parameter_of_an_absent_term_is_named():
 def test_bad_targets_get_clear_errors(target, make, match):
     bad = make(target["time"], target["positions"])
     with pytest.raises(ValueError, match=match):
-        _fit.fit(helix_scene(), bad, ("k_b",), progress=False)
+        jf.apps.fit(helix_scene(), bad, ("k_b",), progress=False)
 
 
 @pytest.mark.parametrize(
@@ -320,7 +347,7 @@ def test_bad_targets_get_clear_errors(target, make, match):
 )
 def test_bad_options(target, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        _fit.fit(helix_scene(), target, ("k_b",), progress=False, **kwargs)
+        jf.apps.fit(helix_scene(), target, ("k_b",), progress=False, **kwargs)
 
 
 def test_rigid_fiber_has_nothing_to_fit(target):
@@ -328,20 +355,20 @@ def test_rigid_fiber_has_nothing_to_fit(target):
         {"fiber": {"model": "rigid", "n_beads": 5}, "time": {"duration": 2.0, "save_interval": 0.5}}
     )
     with pytest.raises(ValueError, match="Only flexible fibers"):
-        _fit.fit(rigid, target, ("k_b",), progress=False)
+        jf.apps.fit(rigid, target, ("k_b",), progress=False)
 
 
 def test_measure_targets_are_validated(target):
     ts = target["time"]
     with pytest.raises(ValueError, match=r"series of shape \(5,\)"):
-        _fit.prepare_target(np.ones(4), "end_to_end", ts, 5)
+        prepare_target(np.ones(4), "end_to_end", ts, 5)
     with pytest.raises(ValueError, match=r"needs a shape \(5, 3\)"):
-        _fit.prepare_target(np.ones((4, 3)), "final_shape", ts, 5)
+        prepare_target(np.ones((4, 3)), "final_shape", ts, 5)
     with pytest.raises(ValueError, match="at least 3 beads"):
-        _fit.prepare_target(np.ones(5), "curvature", ts, 2)
-    series = _fit.prepare_target(target, "end_to_end", ts, 5)
+        prepare_target(np.ones(5), "curvature", ts, 2)
+    series = prepare_target(target, "end_to_end", ts, 5)
     assert series.shape == (5,)
-    shape = _fit.prepare_target(target["positions"][-1], "final_shape", ts, 5)
+    shape = prepare_target(target["positions"][-1], "final_shape", ts, 5)
     np.testing.assert_allclose(shape.mean(axis=0), 0, atol=1e-12)
 
 
@@ -355,14 +382,15 @@ def test_mean_curvature_is_exact_on_a_circular_arc_and_zero_when_straight():
     kappa = 0.2
     phi = np.linspace(-0.6, 0.6, 6)
     arc = np.stack([np.sin(phi) / kappa, (1 - np.cos(phi)) / kappa, np.zeros_like(phi)], axis=1)
-    assert float(_fit.mean_curvature(arc)) == pytest.approx(kappa, rel=1e-12)
-    straight = straight_positions(5, 2.0)
-    assert float(_fit.mean_curvature(straight)) == 0.0
-    grad = jax.grad(lambda x: _fit.mean_curvature(x))(straight)
+    assert float(jf.analysis.mean_curvature(arc)) == pytest.approx(kappa, rel=1e-12)
+    straight = jf.straight_positions(5, 2.0)
+    assert float(jf.analysis.mean_curvature(straight)) == 0.0
+    grad = jax.grad(lambda x: jf.analysis.mean_curvature(x))(straight)
     assert np.all(np.isfinite(np.asarray(grad)))
-    assert float(_fit.end_to_end_distance(straight)) == pytest.approx(8.0, rel=1e-14)
+    assert float(jf.analysis.end_to_end_distance(straight)) == pytest.approx(8.0, rel=1e-14)
 
 
 def test_parameter_aliases():
-    assert _fit.canonical_parameters("k_b, k_t") == ("bend_stiffness", "twist_stiffness")
-    assert _fit.canonical_parameters(["E"]) == ("youngs_modulus",)
+    assert canonical_parameters("k_b, k_t") == ("bend_stiffness", "twist_stiffness")
+    assert canonical_parameters(["E"]) == ("youngs_modulus",)
+    assert canonical_parameters("kb,G") == ("bend_stiffness", "shear_modulus")

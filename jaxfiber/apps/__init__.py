@@ -1,6 +1,8 @@
 """Applications on the library and the scene layer: run a scene, fit stiffnesses, sweep, the seed study, plots."""
 
-from ._fit import FitResult as FitResult, fit as fit, load_target as load_target
+from ._fit import FitResult as FitResult, fit as fit, trajectory_loss as trajectory_loss
+from ._fit_objective import FitObjective as FitObjective
+from ._fit_targets import load_target as load_target
 from ._plot import plot_output as plot_output
 from ._run import RunResult as RunResult, run_scene as run_scene
 from ._study import study_flexible as study_flexible, study_rigid as study_rigid, study_stiff_limit as study_stiff_limit

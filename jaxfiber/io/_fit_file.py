@@ -27,7 +27,7 @@ _JSON_ATTRS = ("parameter_names", "fitted", "initial", "units", "versions")
 
 def write_fit(result, path, *, force: bool = False) -> None:
     """Write a `FitResult` (history, fitted values, fitted scene as TOML) to `path`."""
-    from ..apps._fit import PARAMETERS
+    from ..dynamics._parameters import PARAMETERS
 
     with create_or_refuse(path, force=force) as f:
         stamp_provenance(f, str(np.asarray(result.parameter_history).dtype))

@@ -1,0 +1,228 @@
+r"""The fit's objective and its optimizer steps: compiled programs shared by every fit of one model structure.
+
+`FitObjective` holds everything the loss needs (model, initial state, save times, target measure; loss, adjoint and
+integrator settings as static configuration). Its loss is a function of the log-stiffness $\log k$ of every
+elastic term present (stretch, bend, twist; $k$ in force/length or force·length); the model's stiffness leaves are
+replaced with `eqx.tree_at` (the tree's structure never changes), so one compiled program serves every iterate.
+
+The module-level programs, compiled once per (model structure, loss, target shape, integrator settings):
+
+* `objective(log_k, objective)`: the dimensionless loss and its gradient with respect to `log_k`, by
+  `jax.value_and_grad` through `simulate`;
+* `adam_step`: one `optax.adam` update (a tiny program);
+* `lbfgs_step`: one `optax.lbfgs` update with its zoom line search, which evaluates the loss inside the program.
+
+Each is wrapped in `eqx.debug.assert_max_traces(max_traces=None)`: nothing is forbidden (another structure traces
+anew), but `eqx.debug.get_num_traces` counts the traces, which `FitResult.n_traces` and the tests read.
+
+The optimisers work on $\theta$, the log of the fitted parameters padded to `N_SLOTS`; $\log k$ = offset +
+matrix @ $\theta$ (`jaxfiber.apps._fit_parameters`) is applied outside the objective, so every parameter subset
+shares its program. Only this module imports optax.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ..dynamics._flexible import FlexibleFiber
+from ..integrate import Problem, simulate
+from ..scene import Scene, build
+from ._fit_parameters import elastic_terms
+from ._fit_targets import loss_scale, prepare_target, shape_measure
+
+ACCEPTED = "a Scene, a Problem (as `jaxfiber.scene.build` returns), or a callable returning either"
+
+
+def resolve_problem(scene_or_problem) -> tuple[Problem, Scene | None]:
+    """`(problem, scene or None)` from a `Scene`, a `jaxfiber.integrate.Problem`, or a callable returning either.
+
+    Raises:
+        TypeError: anything else (a tuple, say). ValueError: the model is not a flexible fiber.
+    """
+    obj = scene_or_problem
+    if callable(obj) and not isinstance(obj, Scene | Problem):
+        obj = obj()
+    scene = obj if isinstance(obj, Scene) else None
+    if scene is not None:
+        obj = build(scene)
+    if not isinstance(obj, Problem):
+        raise TypeError(
+            f"`scene_or_builder` must be {ACCEPTED}; got {type(scene_or_problem).__name__}"
+            + (f" returning {type(obj).__name__}" if obj is not scene_or_problem else "")
+            + "."
+        )
+    if not isinstance(obj.model, FlexibleFiber):
+        raise ValueError(f"Only flexible fibers have elastic parameters to fit, got a {type(obj.model).__name__}.")
+    return obj.replace(save_times=np.asarray(obj.save_times, dtype=float)), scene
+
+
+class FitObjective(eqx.Module):
+    """The fit's loss as a function of the log-stiffness of every elastic term present (arrays traced, settings
+    static and hashable). Make one with `FitObjective.create`.
+
+    Attributes:
+        model: the `FlexibleFiber` (its stiffnesses are replaced at every evaluation).
+        y0: the initial `FiberState`.
+        save_times: `(n_save,)` save times (time units).
+        target: the target measure (see `jaxfiber.apps._fit_targets.shape_measure` for its shape and unit).
+        loss: a name of `LOSSES`. term_indices: index in `model.energies` of each `log_k` entry.
+        solve_options: sorted `(name, value)` pairs of `simulate` options. adjoint: a name of `ADJOINTS`.
+    """
+
+    model: FlexibleFiber
+    y0: object
+    save_times: jax.Array
+    target: jax.Array
+    loss: str = eqx.field(static=True)
+    term_indices: tuple = eqx.field(static=True)
+    solve_options: tuple = eqx.field(static=True)
+    adjoint: str = eqx.field(static=True)
+
+    @classmethod
+    def create(cls, scene_or_problem, target, *, loss="positions", adjoint="recursive_checkpoint") -> FitObjective:
+        """The objective of matching `target` (see `prepare_target`) with the scene's or problem's simulation."""
+        problem, _ = resolve_problem(scene_or_problem)
+        target_data = prepare_target(target, loss, problem.save_times, int(problem.y0.positions.shape[0]))
+        dtype = problem.y0.positions.dtype
+        return cls(
+            model=problem.model,
+            y0=problem.y0,
+            save_times=jnp.asarray(problem.save_times, dtype),
+            target=jnp.asarray(target_data, dtype),
+            loss=loss,
+            term_indices=tuple(elastic_terms(problem.model).values()),
+            solve_options=tuple(sorted(problem.options.as_kwargs().items())),
+            adjoint=adjoint,
+        )
+
+    @property
+    def terms(self) -> tuple[str, ...]:
+        """Names of the elastic terms, in `log_k` order (of `"stretch"`, `"bend"`, `"twist"`)."""
+        return tuple(self.model.energies[i].name for i in self.term_indices)
+
+    def log_stiffness(self) -> np.ndarray:
+        """The model's own log-stiffnesses `(n_terms,)` (log of force/length or force·length)."""
+        return np.log([float(self.model.energies[i].stiffness) for i in self.term_indices])
+
+    def with_log_stiffness(self, log_k):
+        """The model with each elastic term's stiffness set to exp(log_k) (leaves replaced, tree unchanged)."""
+        where = lambda m: tuple(m.energies[i].stiffness for i in self.term_indices)
+        values = tuple(
+            jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype) for j, i in enumerate(self.term_indices)
+        )
+        return eqx.tree_at(where, self.model, values)
+
+    def loss_value(self, log_k):
+        """The dimensionless loss (mean squared residual of the measure, bead radius as the length unit)."""
+        model = self.with_log_stiffness(log_k)
+        sol = simulate(model, self.y0, self.save_times, adjoint=self.adjoint, **dict(self.solve_options))
+        prediction = shape_measure(self.loss, sol.ys.positions)
+        residual = prediction - self.target.astype(prediction.dtype)
+        scale = loss_scale(self.loss, model.bead_radius.astype(prediction.dtype))
+        return jnp.mean(residual * residual) * scale
+
+
+@eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)
+def objective(log_k, problem: FitObjective):
+    """(loss, d loss / d log_k) for the log-stiffness of every elastic term (dimensionless; per unit log k)."""
+    return jax.value_and_grad(problem.loss_value)(log_k)
+
+
+@eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)
+def adam_step(theta, state, grad, learning_rate):
+    """One `optax.adam` update of `theta` (log-parameters)."""
+    updates, state = optax.adam(learning_rate).update(grad, state, theta)
+    return optax.apply_updates(theta, updates), state
+
+
+@eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)
+def lbfgs_step(theta, state, value, grad, problem: FitObjective, matrix, offset, learning_rate):
+    """One L-BFGS update with optax's zoom line search; the line search evaluates the loss in the program."""
+    fn = lambda th: problem.loss_value(offset + matrix @ th)
+    updates, state = optax.lbfgs(learning_rate=learning_rate).update(
+        grad, state, theta, value=value, grad=grad, value_fn=fn
+    )
+    return optax.apply_updates(theta, updates), state
+
+
+PROGRAMS = (objective, adam_step, lbfgs_step)
+"""The module's compiled programs, each counting its traces (`eqx.debug.get_num_traces`)."""
+
+
+def trace_count() -> int:
+    """Traces of every program of this module so far (this process)."""
+    return sum(eqx.debug.get_num_traces(f) for f in PROGRAMS)
+
+
+def _strong(tree):
+    """Every array leaf with a strong (not weak) dtype, so optimizer states keep one type (no retrace)."""
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype=a.dtype) if isinstance(a, jax.Array) else a, tree)
+
+
+@dataclasses.dataclass
+class _Stepper:
+    """An optimizer on $\\theta$: its state, and updates that return the new iterate with its loss and gradient."""
+
+    problem: FitObjective
+    matrix: jax.Array
+    offset: jax.Array
+    learning_rate: jax.Array | None
+    state: object = None
+
+    default_learning_rate = None
+
+    def evaluate(self, theta):
+        """(loss, d loss / d theta) at `theta`, by the shared objective and the chain rule through the map."""
+        value, g_log_k = objective(self.offset + self.matrix @ theta, self.problem)
+        return value, self.matrix.T @ g_log_k
+
+
+class _Adam(_Stepper):
+    default_learning_rate = 0.1
+
+    def start(self, theta) -> None:
+        self.state = _strong(optax.adam(self.learning_rate).init(theta))
+
+    def step(self, theta, value, grad):
+        theta, self.state = adam_step(theta, self.state, grad, self.learning_rate)
+        return (theta, *self.evaluate(theta))
+
+
+class _Lbfgs(_Stepper):
+    def start(self, theta) -> None:
+        self.state = _strong(optax.lbfgs(learning_rate=self.learning_rate).init(theta))
+
+    def step(self, theta, value, grad):
+        args = (self.problem, self.matrix, self.offset, self.learning_rate)
+        theta, self.state = lbfgs_step(theta, self.state, value, grad, *args)
+        value, grad = optax.tree.get(self.state, "value"), optax.tree.get(self.state, "grad")
+        if not (bool(jnp.isfinite(value)) and bool(jnp.all(jnp.isfinite(grad)))):
+            value, grad = self.evaluate(theta)  # value_and_grad_from_state's rule: recompute when not stored/finite
+        return theta, value, grad
+
+
+STEPPERS = {"adam": _Adam, "lbfgs": _Lbfgs}
+"""Optimizer name → its stepper class."""
+
+
+def default_learning_rate(optimizer: str) -> float | None:
+    """The learning rate a fit uses when given none: 0.1 (in log space) for Adam, `None` (line search) for L-BFGS."""
+    return STEPPERS[optimizer].default_learning_rate
+
+
+def make_stepper(optimizer: str, problem: FitObjective, matrix, offset, learning_rate, theta) -> _Stepper:
+    """The optimizer `optimizer` on `problem`, started at `theta`; `matrix`, `offset` map theta to log_k."""
+    dtype = theta.dtype
+    lr = None if learning_rate is None else jnp.asarray(learning_rate, dtype)
+    stepper = STEPPERS[optimizer](problem, jnp.asarray(matrix, dtype), jnp.asarray(offset, dtype), lr)
+    stepper.start(theta)
+    return stepper
