@@ -1,16 +1,18 @@
 """Benchmark: the cost of a gradient through `simulate` with each adjoint, against the forward solve.
 
-For a helical fiber in simple shear (the fit tests' scene, larger), it times
+For a helical fiber in simple shear (the fit tests' scene, larger: beads of radius 1 (length), shear rate 1
+(1/time), stiffnesses k_s in force/length, k_b and k_t in force·length), it times
 
-* ``forward``: the fit's loss (a positions loss over every saved state) — one solve;
+* ``forward``: the fit's loss (`jf.apps.FitObjective.loss_value`: a positions loss over every saved state,
+  dimensionless) — one solve;
 * ``gradient/<adjoint>``: `jax.value_and_grad` of that loss with respect to the log-stiffnesses
-  (k_s, k_b, k_t) with each adjoint of `jaxfiber._integrate.ADJOINTS` (`recursive_checkpoint`, the default,
+  (k_s, k_b, k_t) with each adjoint of `jf.integrate.ADJOINTS` (`recursive_checkpoint`, the default,
   `direct`, `backsolve`),
 
 with compilation timed apart (`jax.jit(fn).lower(*args).compile()`), one warm-up and ≥ 5 timed repeats (median
-and min), and reports the ratio gradient/forward (target ≤ 5× for the default adjoint) and the memory XLA plans
-for each compiled program (`compiled.memory_analysis()`: temporary buffers, i.e. the peak working memory beyond
-arguments and outputs — on CPU this is the figure that grows with stored checkpoints or steps).
+and min, wall seconds), and reports the ratio gradient/forward (target ≤ 5× for the default adjoint) and the memory
+XLA plans for each compiled program (`compiled.memory_analysis()`: temporary buffers in bytes, i.e. the peak working
+memory beyond arguments and outputs — on CPU this is the figure that grows with stored checkpoints or steps).
 
 Before timing, the gradients of the three adjoints are checked against central finite differences of the
 forward loss (relative 1e-4: backsolve integrates a continuous adjoint with its own tolerance).
@@ -28,6 +30,7 @@ Results are printed and appended as JSON lines to ``benchmarks/results/bench_gra
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -46,16 +49,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber.apps import _fit  # noqa: E402
-from jaxfiber.integrate import ADJOINTS
-from jaxfiber.scene._build import build
-from jaxfiber.scene._scene import scene_from_dict
 
 GRAD_CHECK_RTOL = 1e-4
 
 
 def helix_scene(n_beads, level, duration, max_steps, **stiffness):
-    return scene_from_dict(
+    """A helix (radius 1.2, pitch 5, lengths in bead radii) at 37° in simple shear, 10 saves over `duration`."""
+    return jf.scene.scene_from_dict(
         {
             "fiber": {
                 "n_beads": n_beads,
@@ -77,10 +77,8 @@ TRUE = {"stretch_stiffness": 100.0, "bend_stiffness": 10.0, "twist_stiffness": 2
 
 
 def problem_for(n_beads, level, duration, max_steps, adjoint):
-    true = helix_scene(n_beads, level, duration, max_steps, **TRUE)
-    problem = build(true)
-    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
-    sol = jf.simulate(model, y0, ts, **kw)
+    """The fit's objective from 30 % too stiff towards the true trajectory, its log-stiffnesses and the solver steps."""
+    sol = jf.scene.build(helix_scene(n_beads, level, duration, max_steps, **TRUE)).simulate()
     target = np.asarray(sol.ys.positions)
     start = helix_scene(
         n_beads,
@@ -91,20 +89,9 @@ def problem_for(n_beads, level, duration, max_steps, adjoint):
         bend_stiffness=13.0,
         twist_stiffness=2.6,
     )
-    problem = build(start)
-    m, y, t, k = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
-    dtype = y.positions.dtype
-    problem = _fit._Problem(
-        m,
-        y,
-        jnp.asarray(t, dtype),
-        jnp.asarray(target, dtype),
-        "positions",
-        (0, 1, 2),
-        tuple(sorted(k.items())),
-        adjoint,
-    )
-    log_k = jnp.log(jnp.asarray([130.0, 13.0, 2.6], dtype))
+    problem = jf.apps.FitObjective.create(jf.scene.build(start), target, loss="positions", adjoint=adjoint)
+    assert problem.terms == ("stretch", "bend", "twist"), problem.terms
+    log_k = jnp.asarray(problem.log_stiffness(), problem.save_times.dtype)
     return problem, log_k, int(sol.num_steps)
 
 
@@ -169,7 +156,7 @@ def main(argv=None):
     if args.quick:
         args.n_beads, args.levels, args.duration = 5, ["free_drain"], 2.0
     if args.adjoints is None:
-        args.adjoints = ["recursive_checkpoint"] if args.quick else list(ADJOINTS)
+        args.adjoints = ["recursive_checkpoint"] if args.quick else list(jf.integrate.ADJOINTS)
     env = _timing.environment()
     env["openblas_num_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "")  # see benchmarks/README.md
     records, rows = [], []
@@ -208,16 +195,7 @@ def main(argv=None):
             }
         )
         for adjoint in args.adjoints:
-            problem = _fit._Problem(
-                base.model,
-                base.y0,
-                base.save_times,
-                base.target,
-                base.loss,
-                base.term_indices,
-                base.solve_options,
-                adjoint,
-            )
+            problem = dataclasses.replace(base, adjoint=adjoint)
             (value, grad), res = timed(
                 jax.value_and_grad(lambda lk, pr: pr.loss_value(lk)), (log_k, problem), args.repeats
             )

@@ -70,9 +70,9 @@ def scene(bend_stiffness):
 
 
 true_scene = scene(TRUE_KB)
-problem = jf.scene.build(true_scene)
-model, y0, save_times, options = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
-solution = jf.simulate(model, y0, save_times, **options)
+problem = jf.scene.build(true_scene)  # a jf.integrate.Problem: model, y0, save_times, options
+save_times = problem.save_times
+solution = problem.simulate()
 rng = np.random.default_rng(0)
 observed = np.asarray(solution.ys.positions[-1]) + NOISE * rng.standard_normal((6, 3))
 print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_steps))
@@ -82,8 +82,8 @@ print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_ste
 #
 # We start three times too stiff, $k_b = 60$, and fit with L-BFGS (`optax.lbfgs` with its zoom line search) in log
 # space. `loss="final_shape"` compares the last saved bead positions with the observation after removing both
-# centroids, as a mean squared residual in units of $a^2$. The progress line on stderr shows the loss, the gradient
-# norm and $k_b$ at every iteration.
+# centroids, as a mean squared residual in units of $a^2$. The progress bar on stderr shows the loss, the gradient
+# norm and $k_b$ as the iterations go (L-BFGS is also the default optimizer; it is named here for the reader).
 
 # %%
 start = scene(3 * TRUE_KB)
@@ -138,9 +138,8 @@ ax2.legend(fontsize=8)
 
 
 def final_shape(s):
-    problem = jf.scene.build(s)
-    m, y, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()  # same structure as the true scene: the compiled solve is reused
-    return np.asarray(jf.simulate(m, y, ts, **kw).ys.positions[-1])
+    # same structure as the true scene: the compiled solve is reused
+    return np.asarray(jf.scene.build(s).simulate().ys.positions[-1])
 
 
 fitted, first_guess = final_shape(result.scene), final_shape(start)
