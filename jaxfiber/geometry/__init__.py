@@ -1,9 +1,14 @@
-"""Geometry: unit quaternions (JAX, with a NumPy twin for host-side set-up), chain shapes and bead frames, states."""
+"""Geometry: unit quaternions (JAX, with a NumPy twin `host_*`/`from_matrix` for host-side set-up), chain shapes and
+bead frames, states."""
 
 from ._quaternion import (
     conjugate as conjugate,
     from_matrix as from_matrix,
     from_rotation_vector as from_rotation_vector,
+    host_conjugate as host_conjugate,
+    host_from_axis_angle as host_from_axis_angle,
+    host_multiply as host_multiply,
+    host_to_matrix as host_to_matrix,
     multiply as multiply,
     normalize as normalize,
     rotate as rotate,

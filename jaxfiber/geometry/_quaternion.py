@@ -1,13 +1,25 @@
-r"""Unit quaternions for bead orientations (scalar first: $q = (w, x, y, z)$).
+r"""Unit quaternions for bead orientations (scalar first: $q = (w, x, y, z)$; angles in radians).
 
 A bead's orientation maps body-frame vectors to the lab frame, $v_{lab} = R(q) v_{body}$. An angular velocity
-$\omega$ (lab frame) moves it as $\dot q = \tfrac12 (0, \omega) \otimes q$. Quaternions are normalised wherever they
-are used, so the small norm drift of a numerical integrator never changes the physics.
+$\omega$ (lab frame, rad/time) moves it as $\dot q = \tfrac12 (0, \omega) \otimes q$. Quaternions are normalised
+wherever they are used, so the small norm drift of a numerical integrator never changes the physics. Bond relative
+rotations built from these are those of docs/physics.md §1.3.
+
+Two implementations of the same conventions live here:
+
+* `jax.numpy` (`multiply`, `conjugate`, `to_matrix`, `rotate`, `from_rotation_vector`, `to_rotation_vector`,
+  `normalize`): traceable, differentiable, used inside the model (energies, constraints, dynamics).
+* the host-side NumPy twin (`host_multiply`, `host_conjugate`, `host_to_matrix`, `host_from_axis_angle`,
+  `from_matrix`): float64 NumPy, for building shapes, bead frames, rest rotations and initial placements. Set-up
+  stays in NumPy because every eager `jax.numpy` op is compiled once per process (per shape and dtype), and those
+  compilations, not the arithmetic, would dominate the time to build a scene. The twin is tested against the
+  `jax.numpy` versions (tests/geometry/test_quaternion.py).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 
 def normalize(q):
@@ -25,6 +37,7 @@ def multiply(p, q):
 
 
 def conjugate(q):
+    """Conjugate $(w, -v)$ of `(..., 4)` quaternions (the inverse rotation of a unit quaternion)."""
     return q * jnp.asarray([1, -1, -1, -1], dtype=q.dtype)
 
 
@@ -71,10 +84,56 @@ def to_rotation_vector(q):
     return factor * v
 
 
-def from_matrix(m):
-    """Rotation matrix `(3, 3)` → unit quaternion (w ≥ 0); host-side helper for building initial states."""
-    import numpy as np
+# --- host-side NumPy twin (set-up only; see the module docstring) ---------------------------------------------
 
+
+def host_multiply(p, q) -> np.ndarray:
+    """Hamilton product $p \\otimes q$ of `(..., 4)` quaternions (NumPy float64; twin of `multiply`)."""
+    p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    pw, pv, qw, qv = p[..., :1], p[..., 1:], q[..., :1], q[..., 1:]
+    w = pw * qw - np.sum(pv * qv, axis=-1, keepdims=True)
+    return np.concatenate([w, pw * qv + qw * pv + np.cross(pv, qv)], axis=-1)
+
+
+def host_conjugate(q) -> np.ndarray:
+    """Conjugate $(w, -v)$ of `(..., 4)` quaternions (NumPy float64; twin of `conjugate`)."""
+    return np.asarray(q, dtype=np.float64) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def host_to_matrix(q) -> np.ndarray:
+    """`(..., 4)` quaternions (normalised inside) → `(..., 3, 3)` rotation matrices (NumPy float64; twin of
+    `to_matrix`)."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def host_from_axis_angle(axis, angle) -> np.ndarray:
+    """Rotation by `angle` (radians, `(...)`) about `axis` (`(..., 3)`, any nonzero length) → unit quaternions
+    `(..., 4)` $(\\cos\\tfrac\\theta2, \\sin\\tfrac\\theta2\\,\\hat n)$ (NumPy float64; `from_rotation_vector` of
+    $\\theta\\hat n$ on the host)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    if np.any(norm == 0):
+        raise ValueError(f"`axis` must be a nonzero vector (its direction is the rotation axis), got {axis.tolist()}.")
+    half = 0.5 * np.asarray(angle, dtype=np.float64)[..., None]
+    v = np.sin(half) * (axis / norm)
+    w = np.broadcast_to(np.cos(half), v.shape[:-1] + (1,))
+    return np.concatenate([w, v], axis=-1)
+
+
+def from_matrix(m):
+    """Rotation matrix `(3, 3)` → unit quaternion (w ≥ 0), NumPy float64: the host-side inverse of `to_matrix`
+    (branches on the trace and the largest diagonal entry, so the divisor never gets small: accurate at any
+    angle)."""
     m = np.asarray(m, dtype=np.float64)
     tr = np.trace(m)
     if tr > 0:

@@ -1,15 +1,21 @@
-"""Shapes and rest data on the host (NumPy): straight chains, helices, bead frames along the bonds."""
+"""Shapes and rest data on the host (NumPy float64): straight chains, helices, bead frames along the bonds.
+
+Lengths are in the caller's length unit, angles in radians. Everything here runs once at set-up, so it uses the
+host-side quaternion twin of `_quaternion` (no eager `jax.numpy` op, hence no per-op compilation). Body axis 3 of a
+bead frame is the fiber tangent (docs/physics.md §1.3).
+"""
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import math
+
 import numpy as np
 
-from ._quaternion import conjugate, from_matrix, multiply
+from ._quaternion import from_matrix, host_conjugate, host_from_axis_angle, host_multiply, host_to_matrix
 
 
 def frame_along(direction):
-    """A rotation matrix whose third column is `direction` (unit)."""
+    """A rotation matrix `(3, 3)` whose third column is `direction` (`(3,)`, any nonzero length; normalised)."""
     d = np.asarray(direction, float)
     d = d / np.linalg.norm(d)
     helper = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
@@ -22,7 +28,9 @@ def frame_along(direction):
 def frames_along_bonds(positions):
     """Bead frames (N, 4) with body axis 3 along the chain tangent, parallel-transported bond to bond.
 
-    Bead $i < N$ has axis 3 along bond $i$; the last bead takes the frame of the last bond.
+    `positions` `(N, 3)` (length). Bead $i < N$ has axis 3 along bond $i$; the last bead takes the frame of the last
+    bond. From bond to bond the frame turns by the smallest rotation taking one tangent onto the next (axis
+    $t_{b-1}\\times t_b$, angle between them), so consecutive frames differ by a pure bend (no twist).
     """
     x = np.asarray(positions, float)
     n = x.shape[0]
@@ -34,13 +42,8 @@ def frames_along_bonds(positions):
     for b in range(1, n - 1):
         prev = mats[-1]
         axis = np.cross(t[b - 1], t[b])
-        s, c = np.linalg.norm(axis), float(t[b - 1] @ t[b])
-        if s < 1e-14:
-            rot = np.eye(3)
-        else:
-            k = axis / s
-            kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-            rot = np.eye(3) + s * kx + (1 - c) * kx @ kx
+        s, c = np.linalg.norm(axis), float(t[b - 1] @ t[b])  # sine and cosine of the turning angle
+        rot = np.eye(3) if s < 1e-14 else host_to_matrix(host_from_axis_angle(axis, math.atan2(s, c)))
         mats.append(rot @ prev)
     mats.append(mats[-1])
     return np.stack([from_matrix(m) for m in mats])
@@ -73,7 +76,8 @@ def helix_positions(n_beads, bond_length, radius, pitch):
 
 
 def rest_rotations(orientations):
-    """Rest relative rotations `(N-1, 4)` of each bond, $q_b^{-1} q_{b+1}$, from rest frames."""
+    """Rest relative rotations `(N-1, 4)` of each bond, $q_b^{-1} q_{b+1}$, from rest frames `(N, 4)` (normalised
+    inside); NumPy float64."""
     q = np.asarray(orientations, float)
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    return np.asarray(multiply(conjugate(jnp.asarray(q[:-1])), jnp.asarray(q[1:])))
+    return host_multiply(host_conjugate(q[:-1]), q[1:])

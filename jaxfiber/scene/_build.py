@@ -12,31 +12,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..geometry._quaternion import host_from_axis_angle, host_multiply, host_to_matrix
 from ..integrate import IntegratorOptions, Problem
 from ._keys import ELASTIC_KEYS
 
-
-def _qmul(p, q):
-    """Hamilton product of `(..., 4)` quaternions in NumPy (`_rotation.multiply` on the host).
-
-    Host-side set-up stays in NumPy: every eager `jax.numpy` op compiles once per process, and those
-    compilations, not the arithmetic, would dominate the time to build a scene.
-    """
-    pw, pv, qw, qv = p[..., :1], p[..., 1:], q[..., :1], q[..., 1:]
-    w = pw * qw - np.sum(pv * qv, axis=-1, keepdims=True)
-    return np.concatenate([w, pw * qv + qw * pv + np.cross(pv, qv)], axis=-1)
-
-
-def _qmatrix(q):
-    """Rotation matrix of a unit quaternion `(4,)` (NumPy)."""
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+# Quaternions here use the host-side NumPy twin of geometry._quaternion (no eager jax.numpy op during set-up).
+_qmatrix = host_to_matrix  # the old private name, still imported by tests/test_scene.py
 
 
 def rest_body_positions(values: Mapping) -> np.ndarray:
@@ -53,12 +34,6 @@ def rest_body_positions(values: Mapping) -> np.ndarray:
     return x - x.mean(axis=0)
 
 
-def _axis_angle_quaternion(axis, angle) -> np.ndarray:
-    axis = np.asarray(axis, float)
-    axis = axis / np.linalg.norm(axis)
-    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
-
-
 def placement_quaternion(values: Mapping) -> np.ndarray:
     """Rotation (body → lab): e_x onto `direction` (shortest way), then `rotation_angle` about."""
     d = np.asarray(values["fiber.initial.direction"], float)
@@ -67,9 +42,9 @@ def placement_quaternion(values: Mapping) -> np.ndarray:
     if np.linalg.norm(axis) < 1e-12:
         align = np.array([1.0, 0, 0, 0]) if d[0] > 0 else np.array([0.0, 0, 0, 1])  # π about e_z
     else:
-        align = _axis_angle_quaternion(axis, math.atan2(np.linalg.norm(axis), d @ ex))
-    spin = _axis_angle_quaternion(d, values["fiber.initial.rotation_angle"])
-    return _qmul(spin, align)
+        align = host_from_axis_angle(axis, math.atan2(np.linalg.norm(axis), d @ ex))
+    spin = host_from_axis_angle(d, values["fiber.initial.rotation_angle"])
+    return host_multiply(spin, align)
 
 
 def arc_body_state(values: Mapping, frame) -> tuple[np.ndarray, np.ndarray]:
@@ -86,8 +61,8 @@ def arc_body_state(values: Mapping, frame) -> tuple[np.ndarray, np.ndarray]:
     theta = 2 * math.asin(kappa * bond / 2)
     phi = theta * (np.arange(n) - (n - 1) / 2)
     x = np.stack([np.sin(phi) / kappa, (1 - np.cos(phi)) / kappa, np.zeros(n)], axis=1)
-    qz = np.stack([np.cos(phi / 2), 0 * phi, 0 * phi, np.sin(phi / 2)], axis=1)
-    q = _qmul(qz, np.broadcast_to(frame, (n, 4)))
+    qz = host_from_axis_angle(np.array([0.0, 0.0, 1.0]), phi)  # R_z(φ_i), (N, 4)
+    q = host_multiply(qz, np.broadcast_to(frame, (n, 4)))
     return x - x.mean(axis=0), q
 
 
@@ -168,8 +143,8 @@ def build(scene) -> Problem:
         x, q = np.asarray(rest.positions, float), np.asarray(rest.orientations, float)
         if v["fiber.initial.bend_curvature"] and v["fiber.n_beads"] > 1:
             x, q = arc_body_state(v, q[0])
-        x = x @ _qmatrix(q_place).T + center
-        q = _qmul(np.broadcast_to(q_place, q.shape), q)
+        x = x @ host_to_matrix(q_place).T + center
+        q = host_multiply(np.broadcast_to(q_place, q.shape), q)
         y0 = FiberState(jnp.asarray(x, dtype), jnp.asarray(q, dtype))
     n_save = round(v["time.duration"] / v["time.save_interval"]) + 1
     save_times = v["time.save_interval"] * np.arange(n_save, dtype=np.float64)
