@@ -1,7 +1,7 @@
 r"""Fitting elastic parameters to observed fiber motion, by gradients through the whole diffrax solve: `fit`.
 
 A fit chooses some of the stiffnesses $k_s$ (force/length), $k_b$, $k_t$ (force·length), or the moduli $E$, $G$
-(force/length²), which set them through the PSM relations (`jaxfiber.dynamics.psm_stiffness`; docs/physics.md §1),
+(force/length²), which set them through the PSM relations (`jaxfiber.dynamics.psm_stiffness`; docs/physics.md §1.2),
 so that a simulated shape measure matches a target. Parameters are optimised in log space ($\theta = \log p$:
 positive, scale free); gradients come from `jax.value_and_grad` of the loss through `simulate`.
 
@@ -292,8 +292,11 @@ def trajectory_loss(
     log-stiffness of every elastic term present, in the order stretch, bend, twist.
 
     Args:
-        scene_or_builder, target, loss, adjoint: as for `fit`.
+        scene_or_builder: as for `fit`.
+        target: as for `fit`.
         log_stiffness: `(n_terms,)` log of the stiffnesses (force/length, force·length); default: the model's.
+        loss: as for `fit`.
+        adjoint: as for `fit`.
 
     Returns:
         `(loss, grad, names)`: the dimensionless loss, its gradient `(n_terms,)` (per unit log-stiffness), and the

@@ -43,7 +43,8 @@ def resolve_problem(scene_or_problem) -> tuple[Problem, Scene | None]:
     """`(problem, scene or None)` from a `Scene`, a `jaxfiber.integrate.Problem`, or a callable returning either.
 
     Raises:
-        TypeError: anything else (a tuple, say). ValueError: the model is not a flexible fiber.
+        TypeError: anything else (a tuple, say).
+        ValueError: the model is not a flexible fiber.
     """
     obj = scene_or_problem
     if callable(obj) and not isinstance(obj, Scene | Problem):

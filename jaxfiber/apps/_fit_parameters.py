@@ -3,7 +3,7 @@ r"""Fitted parameters: their names, the map from them to the elastic terms' log-
 A fit optimises $\theta = \log p$ for its parameters $p$ (stiffnesses in force/length or force·length, moduli in
 force/length²). Each elastic term's log-stiffness is affine in $\theta$: $\log k = \text{offset} + M\theta$, with
 $M$ a 0/1 matrix and the offset either the term's fixed $\log k$ (no fitted parameter sets it) or
-$\log c(a)$, the PSM factor of `jaxfiber.dynamics.PSM_FACTORS` ($k = c(a)\,E$ or $c(a)\,G$; docs/physics.md §1).
+$\log c(a)$, the PSM factor of `jaxfiber.dynamics.PSM_FACTORS` ($k = c(a)\,E$ or $c(a)\,G$; docs/physics.md §1.2).
 The table of parameters (units, aliases, scene keys) is `jaxfiber.dynamics._parameters`. Host-side NumPy.
 """
 
@@ -153,7 +153,7 @@ def fitted_stiffness(theta, matrix, offset, model, term_index) -> dict[str, floa
 
 
 def with_stiffness(model, term_index, stiffness: dict[str, float]):
-    """The model with each elastic term's stiffness replaced (leaves replaced with `eqx.tree_at`)."""
+    """The model with each elastic term's stiffness (force/length or force·length) replaced (`eqx.tree_at`)."""
     indices = tuple(term_index.values())
     return eqx.tree_at(
         lambda m: tuple(m.energies[i].stiffness for i in indices),
@@ -166,7 +166,9 @@ def fitted_scene(scene, values: dict, stiffness: dict):
     """The scene with the fitted values, keeping the scene's way of giving elasticity where it can.
 
     Args:
-        values: the fitted parameters (physical units). stiffness: every elastic term's stiffness at them.
+        scene: the scene the fit started from.
+        values: the fitted parameters (physical units, see `PARAMETERS`).
+        stiffness: every elastic term's stiffness at them (force/length or force·length).
     """
     moduli = scene["fiber.youngs_modulus"] is not None
     fits_moduli = any(n in values for n in MODULUS_TERMS)

@@ -3,7 +3,7 @@ r"""The elastic parameters of a flexible fiber: names, units, short aliases, sce
 A bead-chain fiber has three elastic terms, `"stretch"`, `"bend"` and `"twist"` (energy classes `Stretch`, `Bend`,
 `Twist`), each with one stiffness: $k_s$ (force/length), $k_b$ and $k_t$ (force·length). They are given either
 directly or through the material's moduli $E$ and $G$ (force/length²) by the PSM relations of
-`jaxfiber.dynamics._psm` (`PSM_FACTORS`; docs/physics.md §1): $E$ sets $k_s$ and $k_b$, $G$ sets $k_t$.
+`jaxfiber.dynamics._psm` (`PSM_FACTORS`; docs/physics.md §1.2): $E$ sets $k_s$ and $k_b$, $G$ sets $k_t$.
 Host-side tables only (no JAX); the fit, the scene layer and the files read them.
 """
 
