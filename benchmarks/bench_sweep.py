@@ -3,10 +3,10 @@
 Members differ only in the initial orientation (`fiber.initial.angle` spread over [0, π)), so they take similar
 numbers of solver steps. For each batch size B it times
 
-* ``vmap``: the sweep's batched program (`jaxfiber._sweep._run_batch`) on B members at once, compiled apart
-  (`jax.jit(fn).lower(*args).compile()`), one warm-up, ≥ 5 timed repeats;
-* ``loop``: a Python loop of B single `simulate` calls that reuse one compilation (compiled and warmed up before
-  timing), ≥ 3 timed repeats of the whole loop;
+* ``vmap``: the sweep engine's batched program (`jf.apps.solve_batch` of a `jf.apps.ProblemBatch`) on B members
+  at once, compiled apart (`solve_batch.lower(batch).compile()`), one warm-up, ≥ 5 timed repeats;
+* ``loop``: a Python loop of B single runs (`Problem.simulate()`) that reuse one compilation (compiled and warmed
+  up before timing), ≥ 3 timed repeats of the whole loop;
 
 and reports fiber-steps per second: the sum over members of each member's own accepted + rejected solver steps,
 divided by the wall time (under vmap the batch runs until its slowest member is done; members that finished
@@ -35,21 +35,20 @@ import jax
 # A benchmark script, not the library: it may choose the global precision. All figures are float64.
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
+import math  # noqa: E402
+
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber.apps import _sweep  # noqa: E402
-from jaxfiber.scene._scene import scene_from_dict
 
 CHECK_RTOL, CHECK_ATOL = 1e-10, 1e-12
 
 
 def base_scene(n_beads, level, duration):
-    return scene_from_dict(
+    return jf.scene.scene_from_dict(
         {
             "fiber": {"n_beads": n_beads, "youngs_modulus": 300.0},
             "flow": {"type": "simple_shear", "rate": 1.0},
@@ -57,6 +56,14 @@ def base_scene(n_beads, level, duration):
             "time": {"duration": duration, "save_interval": duration / 10},
         }
     )
+
+
+def member_problems(scene, angles):
+    """The members' `Problem`s: `scene` with the fiber axis at each angle (rad) from e_x in the x-y plane."""
+    return [
+        jf.scene.build(scene.replace(**{"fiber.initial.direction": (math.cos(a), math.sin(a), 0.0)}))
+        for a in map(float, angles)
+    ]
 
 
 def main(argv=None):
@@ -79,37 +86,25 @@ def main(argv=None):
     records, rows = [], []
     single = None
     for b in args.batches:
-        angles = list(np.linspace(0.0, np.pi, b, endpoint=False) + 0.1)
-        keys, members, _ = _sweep.expand_vary({"fiber.initial.angle": angles})
-        scenes = _sweep.member_scenes(scene, keys, members)
-        built = [_sweep._build_member(s) for s in scenes]
-        _, static, _, save_times, options = built[0]
-        dynamic = _sweep._stack([m[0] for m in built])
-        y0 = _sweep._stack([m[2] for m in built])
-        ts = jnp.asarray(save_times)
-        fn = lambda d, y, ts=ts, st=static, op=options: _sweep._run_batch(d, st, y, ts, op)  # noqa: E731
+        angles = np.linspace(0.0, np.pi, b, endpoint=False) + 0.1
+        problems = member_problems(scene, angles)
+        batch = jf.apps.ProblemBatch.stack(problems)
         t0 = time.perf_counter()
-        compiled = jax.jit(fn).lower(dynamic, y0).compile()
+        compiled = jf.apps.solve_batch.lower(batch).compile()
         compile_s = time.perf_counter() - t0
-        sol = jax.block_until_ready(compiled(dynamic, y0))
+        sol = jax.block_until_ready(compiled(batch))
         steps = int(np.sum(np.asarray(sol.num_steps)))
         times = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            jax.block_until_ready(compiled(dynamic, y0))
+            jax.block_until_ready(compiled(batch))
             times.append(time.perf_counter() - t0)
         # loop of single runs, one compilation reused
-        kw = dict(options)
         if single is None:
             t0 = time.perf_counter()
-            m0 = jax.tree.map(lambda a: a[0], dynamic)
-            jax.block_until_ready(jf.simulate(_combine(m0, static), jax.tree.map(lambda a: a[0], y0), save_times, **kw))
+            jax.block_until_ready(problems[0].simulate())
             single = time.perf_counter() - t0
-        models = [_combine(jax.tree.map(lambda a, i=i: a[i], dynamic), static) for i in range(b)]
-        states = [jax.tree.map(lambda a, i=i: a[i], y0) for i in range(b)]
-        singles = [
-            jax.block_until_ready(jf.simulate(m, y, save_times, **kw)) for m, y in zip(models, states, strict=True)
-        ]
+        singles = [jax.block_until_ready(p.simulate()) for p in problems]
         for i, s in enumerate(singles):  # check before reporting a speed
             np.testing.assert_allclose(
                 np.asarray(sol.ys.positions)[i],
@@ -121,8 +116,8 @@ def main(argv=None):
         loop_times = []
         for _ in range(args.loop_repeats):
             t0 = time.perf_counter()
-            for m, y in zip(models, states, strict=True):
-                jax.block_until_ready(jf.simulate(m, y, save_times, **kw))
+            for p in problems:
+                jax.block_until_ready(p.simulate())
             loop_times.append(time.perf_counter() - t0)
         vm, lm = statistics.median(times), statistics.median(loop_times)
         rec = dict(
@@ -182,12 +177,6 @@ def main(argv=None):
     if not args.no_write:
         _timing.append_jsonl(Path(args.output), records)
         print(f"appended {len(records)} records to {args.output}")
-
-
-def _combine(dynamic, static):
-    import equinox as eqx
-
-    return eqx.combine(dynamic, static)
 
 
 if __name__ == "__main__":

@@ -5,15 +5,16 @@ import subprocess
 import sys
 import textwrap
 
+import equinox as eqx
+import jax
 import numpy as np
 import pytest
 
-import jaxfiber as jf
-from jaxfiber.apps import _sweep
+from jaxfiber.apps import solve_batch, sweep
 from jaxfiber.cli import main
-from jaxfiber.io._files import read_sweep
-from jaxfiber.scene._build import build
-from jaxfiber.scene._scene import scene_from_dict
+from jaxfiber.cli._sweep import parse_vary
+from jaxfiber.io import read_sweep
+from jaxfiber.scene import build, scene_from_dict
 
 BATCH_RTOL = 1e-10  # vmapped/chunked/sharded vs single runs: the same arithmetic up to reassociation
 BATCH_ATOL = 1e-12  # length
@@ -44,9 +45,9 @@ VARY = {"fiber.bend_stiffness": [5.0, 10.0, 20.0], "fiber.initial.angle": [0.2, 
 
 @pytest.fixture(scope="module")
 def chunked():
-    before = _sweep._TRACES[0]
-    result = _sweep.sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)
-    return result, _sweep._TRACES[0] - before
+    before = eqx.debug.get_num_traces(solve_batch)
+    result = sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)
+    return result, eqx.debug.get_num_traces(solve_batch) - before
 
 
 def test_outer_grid_is_c_ordered_first_key_slowest(chunked):
@@ -63,15 +64,15 @@ def test_sweep_compiles_once_for_all_chunks(chunked):
     result, traces = chunked
     assert result.n_chunks == 2 and result.chunk_size == CHUNK  # 6 members: 4 + (2 padded to 4)
     assert traces <= 1  # 0 when an earlier test compiled the same batch shape
-    before = _sweep._TRACES[0]
-    again = _sweep.sweep(
+    before = eqx.debug.get_num_traces(solve_batch)
+    again = sweep(
         base_scene(),
         {"fiber.bend_stiffness": [7.0, 8.0, 9.0, 11.0, 12.0]},
         chunk_size=CHUNK,
         progress=False,
     )
-    assert _sweep._TRACES[0] == before, "new values (and a new padding) must not recompile"
-    assert again.ok.all()
+    assert eqx.debug.get_num_traces(solve_batch) == before, "new values (and a new padding) must not recompile"
+    assert again.n_traces == 0 and again.ok.all()
 
 
 def test_sweep_members_equal_individual_runs(chunked):
@@ -79,8 +80,7 @@ def test_sweep_members_equal_individual_runs(chunked):
     assert result.ok.all(), result.status
     for i in (0, 3, 5):
         problem = build(result.scenes[i])
-        model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
-        sol = jf.simulate(model, y0, ts, **kw)
+        sol = problem.simulate()
         np.testing.assert_allclose(result.positions[i], np.asarray(sol.ys.positions), rtol=BATCH_RTOL, atol=BATCH_ATOL)
         np.testing.assert_allclose(
             result.orientations[i],
@@ -89,12 +89,12 @@ def test_sweep_members_equal_individual_runs(chunked):
             atol=BATCH_ATOL,
         )
         assert result.num_steps[i] == int(sol.num_steps)
-    np.testing.assert_array_equal(result.time, ts)
+    np.testing.assert_array_equal(result.time, problem.save_times)
 
 
 def test_a_failing_member_does_not_spoil_the_others(chunked):
     result, _ = chunked
-    failing = _sweep.sweep(
+    failing = sweep(
         base_scene(),
         {"fiber.bend_stiffness": [5.0, 1e6, 20.0, 10.0]},
         chunk_size=CHUNK,
@@ -106,26 +106,42 @@ def test_a_failing_member_does_not_spoil_the_others(chunked):
     assert failing.num_steps[1] == 300
     assert failing.n_saved[1] < failing.time.size and failing.n_saved[0] == failing.time.size
     # the good members are what they are on their own
-    problem = build(failing.scenes[2])
-    model, y0, ts, kw = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
     np.testing.assert_allclose(
         failing.positions[2],
-        np.asarray(jf.simulate(model, y0, ts, **kw).ys.positions),
+        np.asarray(build(failing.scenes[2]).simulate().ys.positions),
         rtol=BATCH_RTOL,
         atol=BATCH_ATOL,
     )
 
 
+def test_rigid_sweep_has_bead_positions_of_individual_runs():
+    """Rigid members: the saved pose and the bead positions derived from it, as in single runs."""
+    scene = scene_from_dict(
+        {
+            "fiber": {"model": "rigid", "n_beads": 3},
+            "hydrodynamics": {"level": "free_drain"},
+            "time": {"duration": 1.0, "save_interval": 0.5},
+        }
+    )
+    result = sweep(scene, {"fiber.initial.angle": [0.1, 0.7]}, progress=False)
+    assert result.ok.all() and {"center", "orientation", "positions"} <= set(result.states)
+    for i in range(2):
+        problem = build(result.scenes[i])
+        sol = problem.simulate()
+        x = np.asarray(jax.vmap(problem.model.bead_positions)(sol.ys))
+        np.testing.assert_allclose(result.positions[i], x, rtol=BATCH_RTOL, atol=BATCH_ATOL)
+
+
 def test_chunking_gives_the_same_results_as_one_batch(chunked):
     result, _ = chunked
-    whole = _sweep.sweep(base_scene(), VARY, progress=False)
+    whole = sweep(base_scene(), VARY, progress=False)
     assert whole.n_chunks == 1 and whole.chunk_size == 6
     np.testing.assert_allclose(whole.positions, result.positions, rtol=BATCH_RTOL, atol=BATCH_ATOL)
     assert whole.status == result.status
 
 
 def test_zip_grid_pairs_values(chunked):
-    zipped = _sweep.sweep(
+    zipped = sweep(
         base_scene(),
         {
             "fiber.bend_stiffness": [5.0, 20.0, 10.0, 5.0],
@@ -140,7 +156,7 @@ def test_zip_grid_pairs_values(chunked):
     for z, outer in enumerate([0, 5, 3, 1]):  # the same (k_b, angle) pairs in the outer grid
         np.testing.assert_allclose(zipped.positions[z], result.positions[outer], rtol=BATCH_RTOL, atol=BATCH_ATOL)
     with pytest.raises(ValueError, match="same number of values"):
-        _sweep.sweep(base_scene(), {"fiber.bend_stiffness": [1.0, 2.0], "flow.rate": [1.0]}, zip=True)
+        sweep(base_scene(), {"fiber.bend_stiffness": [1.0, 2.0], "flow.rate": [1.0]}, zip=True)
 
 
 @pytest.mark.parametrize(
@@ -157,7 +173,7 @@ def test_zip_grid_pairs_values(chunked):
 )
 def test_structure_changes_and_bad_keys_are_named(vary, match):
     with pytest.raises(ValueError, match=match):
-        _sweep.sweep(base_scene(), vary, progress=False)
+        sweep(base_scene(), vary, progress=False)
 
 
 def test_sweep_file_has_coordinates_and_statuses(chunked, tmp_path):
@@ -197,16 +213,24 @@ def test_sweep_command_line(chunked, tmp_path, capsys):
     )
     assert status == 0
     assert read_sweep(out)["positions"].shape == (4, 5, 4, 3)
+    capsys.readouterr()
+    # without -q: the summary on stdout (like run and fit), the progress on stderr; an existing output is refused
+    args = ["sweep", str(scene_file), "--vary", "fiber.bend_stiffness=5,20", "--chunk-size", str(CHUNK)]
+    assert main([*args, "-o", str(tmp_path / "loud.h5")]) == 0
+    printed = capsys.readouterr()
+    assert printed.out.startswith("jaxfiber sweep: 2 members") and "jaxfiber sweep" not in printed.err
+    assert "sweep: 2 members in 1 chunks" in printed.err
+    assert main([*args, "-o", str(out), "-q"]) == 2 and "already exists" in capsys.readouterr().err
 
 
 def test_parse_vary():
-    assert _sweep.parse_vary("flow.rate=0.5,1,2") == ("flow.rate", [0.5, 1, 2])
-    key, values = _sweep.parse_vary("fiber.bend_stiffness=geomspace(1,100,3)")
+    assert parse_vary("flow.rate=0.5,1,2") == ("flow.rate", [0.5, 1, 2])
+    key, values = parse_vary("fiber.bend_stiffness=geomspace(1,100,3)")
     np.testing.assert_allclose(values, [1, 10, 100])
-    assert _sweep.parse_vary("fiber.initial.direction=[1,0,0],[0,1,0]")[1] == [[1, 0, 0], [0, 1, 0]]
-    assert _sweep.parse_vary("hydrodynamics.level=ft,fts")[1] == ["ft", "fts"]
+    assert parse_vary("fiber.initial.direction=[1,0,0],[0,1,0]")[1] == [[1, 0, 0], [0, 1, 0]]
+    assert parse_vary("hydrodynamics.level=ft,fts")[1] == ["ft", "fts"]
     with pytest.raises(ValueError, match="KEY=V1"):
-        _sweep.parse_vary("flow.rate")
+        parse_vary("flow.rate")
 
 
 _SHARDED = textwrap.dedent(
@@ -214,10 +238,10 @@ _SHARDED = textwrap.dedent(
     import sys, jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
-    from jaxfiber.apps import _sweep
+    from jaxfiber.apps import sweep
     from tests.test_sweep import CHUNK, VARY, base_scene
     assert len(jax.devices()) == 2, jax.devices()
-    two = _sweep.sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)
+    two = sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)
     np.savez(sys.argv[1], positions=two.positions, ok=two.ok, n_devices=two.n_devices)
     """
 )
@@ -256,7 +280,7 @@ def test_dask_sweep_equals_single_process_sweep(chunked):
         distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster,
         distributed.Client(cluster) as client,
     ):
-        remote = _sweep.sweep(base_scene(), VARY, chunk_size=CHUNK, cluster=client, progress=False)
+        remote = sweep(base_scene(), VARY, chunk_size=CHUNK, cluster=client, progress=False)
     assert remote.backend == "dask" and remote.n_chunks == 2
     np.testing.assert_array_equal(remote.positions, result.positions)  # same program, same machine: bitwise
     assert remote.status == result.status

@@ -1,5 +1,6 @@
 """Applications on the library and the scene layer: run a scene, fit stiffnesses, sweep, the seed study, plots."""
 
+from ._batch import ProblemBatch as ProblemBatch, solve_batch as solve_batch
 from ._fit import FitResult as FitResult, fit as fit, trajectory_loss as trajectory_loss
 from ._fit_objective import FitObjective as FitObjective
 from ._fit_targets import load_target as load_target
