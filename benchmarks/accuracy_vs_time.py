@@ -10,7 +10,7 @@ Scenes (simple shear γ̇ = 1, a = η = 1, started in the shear plane 0.3 rad fr
   end-to-end / contour down to 0.57 at FTS); its rigid rotation needs E* ≳ 3·10⁴, out of reach of explicit steps.
 
 Flexible fibers start with the study's 1 %-of-a-radius in-plane C+S perturbation
-(`jaxfiber._study.perturbed_initial_state`) so that buckling is seeded deterministically, not by round-off.
+(`jf.apps.study.perturbed_initial_state`) so that buckling is seeded deterministically, not by round-off.
 
 For each scene and level (free drain, FT, FTS) and each solver setting — explicit adaptive ``tsit5`` at
 rtol = 1e-3 … 1e-8 (atol = rtol·1e-2), implicit ``kvaerno5`` at a few tolerances only (each implicit step does a
@@ -19,7 +19,7 @@ on 2 cores), fixed-step ``tsit5_fixed`` at steps of 1, ½ (and ¼) × the mean a
 adaptive run — it records the wall time of the solve (compilation timed apart) and the error of what users
 read off a run:
 
-* ``period``: the first full revolution (`_rheology.trajectory_rheology`), relative error;
+* ``period``: the first full revolution (`jf.analysis.trajectory_rheology`), relative error;
 * ``eta``: ⟨[η]⟩ over that revolution, relative error;
 * ``final_positions``: RMS bead-position difference at the end, in bead radii;
 * ``final_shape``: the same after optimal superposition (rigid motion removed; flexible only).
@@ -70,9 +70,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber import analysis as rh  # noqa: E402
-from jaxfiber.apps import _study  # noqa: E402
-from jaxfiber.integrate import result_message
+
+rh = jf.analysis
+study = jf.apps.study
 
 RESULTS = Path(__file__).resolve().parent / "results"
 LEVELS = ("free_drain", "ft", "fts")
@@ -130,7 +130,7 @@ def make_problem(scene: str, level: str):
     t1 = 1.1 * RIGID_FTS_PERIOD[n]
     n_save = int(round(t1 / SAVE_INTERVAL))
     ts = jnp.asarray(SAVE_INTERVAL * np.arange(n_save + 1))
-    angle = _study.INITIAL_ANGLE
+    angle = study.INITIAL_ANGLE
     if spec["model"] == "rigid":
         s = jf.scene.scene_from_dict(
             {
@@ -147,8 +147,8 @@ def make_problem(scene: str, level: str):
         problem = jf.scene.build(s)
         model, y0 = problem.model, problem.y0
     else:
-        rest, y0 = _study.perturbed_initial_state(n, angle=angle)
-        model, _ = _study.flexible_model(rest, level, spec["stiffness"])
+        rest, y0 = study.perturbed_initial_state(n, angle=angle)
+        model, _ = study.flexible_model(rest, level, spec["stiffness"])
     return model, y0, ts
 
 
@@ -169,7 +169,7 @@ def _kabsch_rms(x, y):
 
 def observables(model, ts, sol) -> dict:
     """What users read off the run: period, ⟨[η]⟩ over it, the final bead positions."""
-    ok, msg = result_message(sol)
+    ok, msg = jf.integrate.result_message(sol)
     out = {"ok": ok, "status": msg}
     if not ok:
         return out

@@ -17,7 +17,7 @@
 # A straight rigid chain of $N$ touching beads (radius $a$, aspect ratio $r_p = N$) tumbles in the shear plane of
 # $u = \dot\gamma y e_x$. Its angular velocity depends only on its angle $\varphi$, so the period and every orbit
 # average follow by quadrature over $\varphi$: $T = \oint d\varphi/|\dot\varphi|$,
-# $\langle f\rangle = T^{-1}\oint f\,d\varphi/|\dot\varphi|$ (`jaxfiber._rheology.rigid_in_plane_orbit`).
+# $\langle f\rangle = T^{-1}\oint f\,d\varphi/|\dot\varphi|$ (`jf.analysis.rigid_in_plane_orbit`).
 # We compare the three levels of hydrodynamics (free drain, FT, FTS) with Jeffery's period for the exact
 # free-drain $r_e = \sqrt{(N^2+1)/2}$ and for Cox's slender-body $r_e \approx 1.24 r_p/\sqrt{\ln r_p}$.
 
@@ -35,9 +35,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, display
 
-from jaxfiber import analysis as rh
-from jaxfiber.apps._study import study_rigid
-from jaxfiber.geometry._shapes import straight_positions
+import jaxfiber as jf
+
+rh = jf.analysis
 
 FULL = False  # True: N = 2, 3, 5, 8, 10, 15, 20, 30 (a few minutes on a laptop CPU); False: N = 2, 5
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
@@ -46,7 +46,7 @@ OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
 # ## The study: one compiled program per (N, level), the orientations batched with `vmap`
 
 # %%
-rows = study_rigid(OUT, quick=not FULL)
+rows = jf.apps.study.study_rigid(OUT, quick=not FULL)
 print(f"{'N':>3} {'level':>10} {'γ̇T':>9} {'r_e':>7} {'<[η]>':>8} {'<[N1]>':>9} {'<[N2]>':>9}")
 for r in rows:
     print(
@@ -66,7 +66,7 @@ n = 5 if not FULL else 10
 fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
 for level in ("free_drain", "ft", "fts"):
     o = rh.rigid_in_plane_orbit(
-        straight_positions(n, 2.0),
+        jf.straight_positions(n, 2.0),
         bead_radius=1.0,
         viscosity=1.0,
         hydrodynamics=level,
@@ -80,7 +80,7 @@ for level in ("free_drain", "ft", "fts"):
         f"{level:10s} γ̇T = {float(o['period_strain']):.6f}, B = {float(o['jeffery_b']):.6f}, "
         f"<[η]> = {float(o['mean_intrinsic_viscosity']):.6f}, <[N1]> = {float(o['mean_n1']):.1e}"
     )
-for a, lab in zip(ax, (r"$-\dot\varphi/\dot\gamma$", r"$[\eta](\varphi)$", r"$[N_1](\varphi)$")):
+for a, lab in zip(ax, (r"$-\dot\varphi/\dot\gamma$", r"$[\eta](\varphi)$", r"$[N_1](\varphi)$"), strict=True):
     a.set_xlabel(r"$\varphi$ (rad from the flow axis)")
     a.set_ylabel(lab)
     a.legend(fontsize=8)
@@ -89,7 +89,7 @@ fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# ## Check: the free-drain numbers are closed forms (physics.md §1.3, §3.6)
+# ## Check: the free-drain numbers are closed forms (docs/physics.md §1.3, §3.6)
 
 # %%
 for r in rows:

@@ -19,7 +19,7 @@
 # an S component, so that buckling can start), and is followed for one rotation with the explicit Tsit5 solver.
 # The dimensionless stiffness is $E^* = E/(\eta\dot\gamma)$; in Switzer–Klingenberg form
 # $S_{eff} = EI/(\eta\dot\gamma L^4) = (\pi/64)E^*/N^4$. Each run is classified as rigid rotation, springy rotation,
-# S (snake) turn or complex from its shapes (`jaxfiber._rheology.classify_orbit`, thresholds as named constants).
+# S (snake) turn or complex from its shapes (`jf.analysis.classify_orbit`, thresholds as named constants).
 
 # %%
 # float64 first: the adaptive explicit integration of a stiff bead chain at rtol 1e-6 and the stress averages need
@@ -35,9 +35,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, display
 
-from jaxfiber import analysis as rh
-from jaxfiber.apps import _study as st
-from jaxfiber.integrate import simulate
+import jaxfiber as jf
+
+rh = jf.analysis
+st = jf.apps.study
 
 FULL = False  # True: the full study (N = 10 and 20, ~10-15 min on 2 cores); False: N = 4, two stiffnesses
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
@@ -45,9 +46,11 @@ OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
 # %% [markdown]
 # ## The sweep
 #
-# At small size the two stiffnesses of each level run as **one vmapped program** (`simulate_sweep(batched=True)`:
-# `eqx.filter_vmap` over $E^*$ of "build the model, simulate"). For the full study a loop is cheaper: explicit steps
-# scale as $1/E^*$ and a batched adaptive loop runs every member for as many steps as the stiffest one.
+# Each (N, level) sweep is one batch of the sweep engine: models that differ only in their spring constants,
+# integrated by one compiled, vmapped program with a status per member. At small size the two stiffnesses of each
+# level run **as one batch** (`batched=True`). For the full study one member per compiled call (one compilation
+# reused) is cheaper: explicit steps scale as $1/E^*$ and a batched adaptive loop runs every member for as many steps
+# as the stiffest one.
 
 # %%
 sweep = st.FLEXIBLE_SWEEP if FULL else {4: (10.0, 300.0)}
@@ -72,9 +75,12 @@ for h in hi:
 n, level, e = (10, "free_drain", 300.0) if FULL else (4, "free_drain", 10.0)
 rest, y0 = st.perturbed_initial_state(n)
 model, _ = st.flexible_model(rest, level, e)
-t_rigid = st._rigid_period(n, level)[0]
+rigid = rh.rigid_in_plane_orbit(
+    jf.straight_positions(n, 2.0), bead_radius=1.0, viscosity=1.0, hydrodynamics=level, n_angles=64
+)
+t_rigid = float(rigid["period_strain"])  # γ̇T of the rigid chain; γ̇ = 1
 ts = np.linspace(0.0, 1.15 * t_rigid, 461)
-sol = simulate(model, y0, ts)
+sol = jf.integrate.simulate(model, y0, ts)
 r = rh.trajectory_rheology(model, sol.ts, sol.ys)
 cls, meas = rh.classify_orbit(sol.ys.positions)
 print(cls, {k: round(float(v), 3) for k, v in meas.items()}, "period", r["period"])

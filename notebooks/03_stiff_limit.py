@@ -33,16 +33,16 @@ import os
 
 from IPython.display import Image, display
 
-from jaxfiber.apps._study import study_stiff_limit
+import jaxfiber as jf
 
 FULL = False  # True: N = 5, E* = 1e3 … 3e4 (several minutes); False: N = 3, E* = 300, 1000, free drain and FTS
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
 
 # %%
 if FULL:
-    rows = study_stiff_limit(OUT)
+    rows = jf.apps.study.study_stiff_limit(OUT)
 else:
-    rows = study_stiff_limit(OUT, n_beads=3, stiffnesses=(300.0, 1000.0), levels=("free_drain", "fts"))
+    rows = jf.apps.study.study_stiff_limit(OUT, n_beads=3, stiffnesses=(300.0, 1000.0), levels=("free_drain", "fts"))
 display(Image(os.path.join(OUT, "stiff_limit.png")))
 
 # %%

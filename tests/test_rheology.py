@@ -13,7 +13,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber import analysis as rh
-from jaxfiber.apps import _study as st
+from jaxfiber.apps import study as st
 from jaxfiber.cli import main
 from jaxfiber.dynamics._build import rigid_fiber
 from jaxfiber.geometry._shapes import straight_positions
@@ -147,8 +147,8 @@ def test_flexible_particle_stresslet_approaches_rigid():
 
 
 def test_classification_rigid_vs_flexible_and_vmapped_sweep():
-    """A stiff chain rotates rigidly, a very flexible one (same N, free drain) does not; the sweep run as one
-    vmapped program gives the loop's trajectories and classes."""
+    """A stiff chain rotates rigidly, a very flexible one (same N, free drain) does not; the sweep engine run as one
+    vmapped batch gives the trajectories and classes of one member per compiled call."""
     rows, snaps = st.run_flexible_sweep(5, "free_drain", (10.0, 300.0), verbose=False)
     assert rows[1]["orbit_class"] == "rigid_rotation", rows[1]
     assert rows[0]["orbit_class"] != "rigid_rotation", rows[0]
