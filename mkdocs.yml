@@ -59,6 +59,8 @@ plugins:
               warn_missing_types: false
               # "a, b: as for `f`" documents several parameters in one entry (Griffe would warn about it)
               warn_unknown_params: false
+              # a Returns section is prose about one value (continuation lines are not indented)
+              returns_multiple_items: false
             extensions:
               - docs/griffe_redundant_aliases.py:RedundantAliasesArePublic
             show_root_heading: true
