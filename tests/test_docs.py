@@ -1,18 +1,17 @@
-"""The documentation site (mkdocs + mkdocstrings) builds in strict mode and contains the API reference.
+"""The documentation site (mkdocs + mkdocstrings) builds in strict mode and contains the API reference; every
+"docs/physics.md §…" citation in the code names a section that the notes have.
 
-`mkdocs build --strict` turns every warning into a failure: a docstring section that does not parse, a parameter
-documented under a name the signature lacks, a broken link or cross-reference. The build reads the source
-statically (Griffe), so it needs no JAX computation and takes a few seconds.
+`mkdocs build --strict` turns every warning into a failure: a docstring section that does not parse, a broken link
+or cross-reference. The build reads the source statically (Griffe), so it needs no JAX computation and takes a few
+seconds.
 """
 
 import pathlib
+import re
 import subprocess
 import sys
 
 import pytest
-
-pytest.importorskip("mkdocs")
-pytest.importorskip("mkdocstrings_handlers.python")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -35,6 +34,8 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings_handlers.python")
     out = tmp_path_factory.mktemp("site")
     command = [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(ROOT / "mkdocs.yml")]
     proc = subprocess.run(
@@ -63,3 +64,18 @@ def test_math_is_rendered_and_physics_notes_are_in_the_site(site):
     flow = (site / "api" / "flow" / "index.html").read_text(encoding="utf-8")
     assert 'class="arithmatex"' in flow  # docstring math ($…$) goes through the same extension
     assert (site / "index.html").is_file()
+
+
+def test_physics_citations_name_existing_sections():
+    notes = (ROOT / "docs" / "physics.md").read_text(encoding="utf-8")
+    sections = set(re.findall(r"^#{2,3} (\d+(?:\.\d+)?)\.? ", notes, flags=re.M))
+    cited = {}
+    for folder in ("jaxfiber", "tests", "benchmarks"):
+        for path in (ROOT / folder).rglob("*.py"):
+            text = path.read_text(encoding="utf-8")
+            for m in re.finditer(r"physics\.md ((?:§\d+(?:\.\d+)?(?:[–-]§?\d+(?:\.\d+)?)?(?:, )?)+)", text):
+                for number in re.findall(r"\d+(?:\.\d+)?", m.group(1)):
+                    cited.setdefault(number, str(path.relative_to(ROOT)))
+    assert cited, "no citations found"
+    missing = {number: where for number, where in cited.items() if number not in sections}
+    assert not missing, f"cited sections missing from docs/physics.md: {missing}"
