@@ -1,6 +1,6 @@
 """Shared timing and bookkeeping helpers for the benchmark scripts (not part of the library).
 
-Measurement protocol (house style §4.11): compile separately with
+Measurement protocol: compile separately with
 `jax.jit(fn).lower(*args).compile()`, run once as a warm-up (whose output the caller may check
 before anything is timed), then time `repeats` calls, each ending in `jax.block_until_ready`, and
 report the median and the minimum.

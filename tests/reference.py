@@ -1,10 +1,10 @@
 r"""Slow, independent NumPy reference for the jaxfiber hydrodynamics (test oracle).
 
-Everything here is written from the formulas of ``/work/shared/physics.md`` (sections 0, 1.3,
+Everything here is written from the formulas of ``docs/physics.md`` (sections 0, 1.3,
 2.1-2.5, 3.1, 3.6) with plain double loops over bead pairs, for clarity rather than speed. It must
 not import ``jaxfiber``: it exists to check that package independently.
 
-Conventions (physics.md §2.1-§2.2):
+Conventions (docs/physics.md §2.1-§2.2):
 
 * Beads of equal radius ``a`` in a fluid of viscosity ``eta``; positions ``x`` of shape ``(N, 3)``.
 * Pair separation ``r = x_alpha - x_beta`` (from source ``beta`` to target ``alpha``),
@@ -28,7 +28,7 @@ Conventions (physics.md §2.1-§2.2):
 import numpy as np
 
 # --------------------------------------------------------------------------------------------------
-# Symmetric traceless tensors: orthonormal GRPY basis (physics.md §2.2)
+# Symmetric traceless tensors: orthonormal GRPY basis (docs/physics.md §2.2)
 # --------------------------------------------------------------------------------------------------
 
 
@@ -59,7 +59,7 @@ def vec5_to_tensor(vec) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------------
-# Scalar mobility functions (DBB normalisation), physics.md §2.4 table
+# Scalar mobility functions (DBB normalisation), docs/physics.md §2.4 table
 # --------------------------------------------------------------------------------------------------
 
 SCALAR_NAMES = ("xa", "ya", "yb", "xc", "yc", "xg", "yg", "yh", "xm", "ym", "zm")
@@ -118,7 +118,7 @@ def scalar_functions(rho: float) -> dict:
 
 
 # --------------------------------------------------------------------------------------------------
-# Pair responses: the explicit vector forms of physics.md §2.4
+# Pair responses: the explicit vector forms of docs/physics.md §2.4
 # --------------------------------------------------------------------------------------------------
 
 
@@ -173,7 +173,7 @@ def pair_response(e, sc, a, eta, force, torque, stresslet):
 
 
 def self_response(a, eta, force, torque, stresslet):
-    """Self terms (physics.md §2.3): ``F/(6πηa)``, ``T/(8πηa³)``, ``3 S/(20πηa³)``."""
+    """Self terms (docs/physics.md §2.3): ``F/(6πηa)``, ``T/(8πηa³)``, ``3 S/(20πηa³)``."""
     u = np.asarray(force, dtype=float) / (6.0 * np.pi * eta * a)
     om = np.asarray(torque, dtype=float) / (8.0 * np.pi * eta * a**3)
     minus_e = 3.0 * np.asarray(stresslet, dtype=float) / (20.0 * np.pi * eta * a**3)
@@ -322,7 +322,7 @@ def solve_mobility(x, F, T, a, eta, L, level):
     Returns:
         ``(U, Om, SH)``: absolute bead velocities ``(N, 3)``, absolute angular velocities
         ``(N, 3)`` and hydrodynamic bead stresslets ``S^H`` ``(N, 3, 3)`` (free drain:
-        ``(20/3)πηa³E`` per bead; FT: 0; FTS: ``-S`` from the stresslet solve, physics.md §2.5).
+        ``(20/3)πηa³E`` per bead; FT: 0; FTS: ``-S`` from the stresslet solve, docs/physics.md §2.5).
     """
     x = np.asarray(x, dtype=float)
     F = np.asarray(F, dtype=float)
@@ -354,7 +354,7 @@ def solve_mobility(x, F, T, a, eta, L, level):
 
 
 # --------------------------------------------------------------------------------------------------
-# Rigid body (resistance formulation, physics.md §2.5)
+# Rigid body (resistance formulation, docs/physics.md §2.5)
 # --------------------------------------------------------------------------------------------------
 
 

@@ -1,5 +1,5 @@
 """Bead chains: the DBB 1987 sedimenting chain, mirror symmetry, and rigid chains in shear
-(physics.md §0, §1.3, §3.3)."""
+(docs/physics.md §0, §1.3, §3.3)."""
 
 import equinox as eqx
 import numpy as np
@@ -40,7 +40,7 @@ def _chain(n, spacing, direction=(1.0, 0.0, 0.0)):
     return (spacing * (np.arange(n) - (n - 1) / 2))[:, None] * p[None, :]
 
 
-# physics.md §0 #6: λ_i = F/(6πηa U_i), bead 8 (centre) … bead 15 (end).
+# docs/physics.md §0 #6: λ_i = F/(6πηa U_i), bead 8 (centre) … bead 15 (end).
 DBB_FTS_RPY = [0.5023, 0.5031, 0.5058, 0.5106, 0.5186, 0.5316, 0.5553, 0.6176]
 DBB_SCRAPED = [0.5018, 0.5029, 0.5054, 0.5102, 0.5183, 0.5321, 0.5559, 0.6170]
 

@@ -1,7 +1,7 @@
 """Scalar mobility functions, pair blocks and dense matrices: C¹ joins, regression numbers, symmetry
 and definiteness.
 
-Sources: physics.md §2.4 (the table of the eleven functions with their value and slope at ρ = 2, and
+Sources: docs/physics.md §2.4 (the table of the eleven functions with their value and slope at ρ = 2, and
 the regression numbers at ρ = 3 and ρ = 1.5) and §0 #2, #3.
 """
 
@@ -22,7 +22,7 @@ SPD_RTOL = 1e-12  # symmetry error and negative-eigenvalue tolerance relative to
 _block = jax.jit(fts_block)
 _apply = jax.jit(fts_apply)
 
-# physics.md §2.4: value and slope at ρ = 2 of each function (DBB normalisation).
+# docs/physics.md §2.4: value and slope at ρ = 2 of each function (DBB normalisation).
 AT_CONTACT = {
     "xa": (0.625, -0.1875),
     "ya": (0.4375, -0.28125),

@@ -1,5 +1,5 @@
 """One sphere at every hydrodynamic level: Stokes drag, rotlet drag and the Einstein stresslet
-(physics.md §2.3, §0 #1).
+(docs/physics.md §2.3, §0 #1).
 
 A lone sphere has no hydrodynamic partner, so every level must give exactly
 U = u∞(x) + F/(6πηa), Ω = Ω∞ + T/(8πηa³), and S^H = (20/3)πηa³E at the free-drain and FTS levels

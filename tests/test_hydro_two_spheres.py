@@ -1,5 +1,5 @@
 """Two equal spheres: RPY closed forms, exact two-sphere data, and the PyGRPY Stokes radius
-(physics.md §0, §2.4, §3.1).
+(docs/physics.md §0, §2.4, §3.1).
 
 Mobility functions are read off jaxfiber's dense matrices (field-major layout `[U(3N), Ω(3N),
 (−E)(5N)]`, see `jaxfiber/_hydro/_assembly.py`). Resistances come from the mobility with the
@@ -23,7 +23,7 @@ ft_matrix = jax.jit(jf.hydro.ft_matrix)
 fts_matrix = jax.jit(jf.hydro.fts_matrix)
 rigid = eqx.filter_jit(jf.rigid_body_response)
 
-# physics.md §3.1, Kim & Karrila normalisation (a: 1/(6πηa), b: 1/(4πηa²), c: 1/(8πηa³)),
+# docs/physics.md §3.1, Kim & Karrila normalisation (a: 1/(6πηa), b: 1/(4πηa²), c: 1/(8πηa³)),
 # d = (x₂ − x₁)/r.
 # s' → (exact, RPY) for xa12, ya12, yb12, xc12, yc12, and exact xa11, ya11, yb11, xc11, yc11.
 KK_TABLE = {

@@ -1,7 +1,7 @@
-"""Validation of the NumPy oracle ``tests/reference.py`` against the numbers in physics.md.
+"""Validation of the NumPy oracle ``tests/reference.py`` against the numbers in docs/physics.md.
 
 Plain float64 NumPy, no JAX: these tests check the oracle itself, so that it can later be used to
-check jaxfiber. Section numbers refer to ``/work/shared/physics.md``.
+check jaxfiber. Section numbers refer to ``docs/physics.md``.
 """
 
 import numpy as np
@@ -10,7 +10,7 @@ import reference as ref
 
 # Named tolerances (absolute unless stated).
 ATOL_EXACT = 1e-12  # identities that hold to round-off
-ATOL_TABLE7 = 1e-6  # physics.md regression numbers printed with ~7 decimals
+ATOL_TABLE7 = 1e-6  # docs/physics.md regression numbers printed with ~7 decimals
 ATOL_4DP = 6e-5  # numbers printed to 4 decimal places
 ATOL_5DP = 6e-6  # numbers printed to 5 decimal places
 FD_ATOL = 1e-8  # central finite-difference slopes of smooth polynomials / rationals

@@ -1,6 +1,6 @@
 """Single-fiber rheology: stresslets, intrinsic viscosity, N1/N2, periods, orbit classes, the rigid study.
 
-Reference values: one sphere [η] = 5/2 (physics.md §0 #1), Jeffery period and free-drain closed forms
+Reference values: one sphere [η] = 5/2 (docs/physics.md §0 #1), Jeffery period and free-drain closed forms
 (§1.3, §3.6), vanishing orbit-averaged N1 and N2 of rigid particles (§3.6).
 """
 
@@ -76,7 +76,7 @@ def test_rigid_orbit_averaged_normal_stresses_vanish(level):
 
 @pytest.mark.parametrize("n", [2, 5, 10, 30])
 def test_free_drain_rigid_chain_matches_closed_form(n):
-    """Free drain: γ̇T = 2π(r_e + 1/r_e), r_e = √((N²+1)/2); ⟨[η]⟩ = closed form of physics.md §3.6 (1e-8)."""
+    """Free drain: γ̇T = 2π(r_e + 1/r_e), r_e = √((N²+1)/2); ⟨[η]⟩ = closed form of docs/physics.md §3.6 (1e-8)."""
     o = _orbit(n, "free_drain", n_angles=256)
     re = np.sqrt((n**2 + 1) / 2)
     np.testing.assert_allclose(o["period_strain"], 2 * np.pi * (re + 1 / re), rtol=1e-10)
@@ -217,7 +217,7 @@ def test_run_writes_rheology_series_and_period_averages(tmp_path):
 
     Independent checks: the host-side particle stresslet equals the rigid-body response's own stresslet (computed
     in the hydrodynamics core), the stored period equals Jeffery's 2π(r_e + 1/r_e) with r_e = √((N²+1)/2), and the
-    period-averaged [η] equals the closed form of physics.md §3.6; the run summary prints them. A resume after an
+    period-averaged [η] equals the closed form of docs/physics.md §3.6; the run summary prints them. A resume after an
     interruption gives the same continuous angle series.
     """
     n = 5

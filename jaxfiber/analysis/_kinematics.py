@@ -165,18 +165,18 @@ def jeffery_period(aspect_ratio):
 
 
 def free_drain_aspect_ratio(n_beads):
-    """Exact $r_e = \\sqrt{(N^2+1)/2}$ of a free-draining rigid chain of touching beads (physics.md §1.3)."""
+    """Exact $r_e = \\sqrt{(N^2+1)/2}$ of a free-draining rigid chain of touching beads (docs/physics.md §1.3)."""
     return np.sqrt((np.asarray(n_beads, float) ** 2 + 1) / 2)
 
 
 def cox_aspect_ratio(fiber_aspect_ratio):
-    """Cox (1971) slender cylinder estimate $r_e \\approx 1.24\\,r_p/\\sqrt{\\ln r_p}$ (physics.md §3.3, [R])."""
+    """Cox (1971) slender cylinder estimate $r_e \\approx 1.24\\,r_p/\\sqrt{\\ln r_p}$ (docs/physics.md §3.3, [R])."""
     rp = np.asarray(fiber_aspect_ratio, float)
     return 1.24 * rp / np.sqrt(np.log(rp))
 
 
 def free_drain_tumbling_viscosity(n_beads, einstein=True):
-    r"""Closed form of physics.md §3.6 for a free-draining rigid chain tumbling in the shear plane.
+    r"""Closed form of docs/physics.md §3.6 for a free-draining rigid chain tumbling in the shear plane.
 
     $\langle[\eta]\rangle = 5/2 + (3/8)(N^2-1)[(1-B)(1-\langle\sin^2 2\varphi\rangle) + \langle\sin^2 2\varphi\rangle]$,
     $B = (N^2-1)/(N^2+3)$, $q = \sqrt{1-B^2}$, $\langle\sin^2 2\varphi\rangle = q(1-q)/B^2$ (the 5/2 dropped without

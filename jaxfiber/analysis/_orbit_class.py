@@ -9,7 +9,7 @@ import numpy as np
 
 
 # ----------------------------------------------------------------------------------------------------------
-# Orbit classes of flexible fibers (Forgacs & Mason 1959, physics.md §1.5)
+# Orbit classes of flexible fibers (Forgacs & Mason 1959, docs/physics.md §1.5)
 
 ORBIT_CLASSES = ("rigid_rotation", "springy_rotation", "s_turn", "complex")
 """Forgacs–Mason classes I–IV, in order of increasing flexibility."""

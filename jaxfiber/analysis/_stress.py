@@ -1,7 +1,7 @@
 r"""Single-fiber rheology in simple shear: particle stresslet, intrinsic viscosity and normal-stress coefficients,
 rotation period, orbit constant and Forgacs–Mason orbit classes.
 
-Conventions (physics.md §3.3, §4). Simple shear $u^\infty = \dot\gamma\, y\, e_x$: flow axis x, gradient axis y,
+Conventions (docs/physics.md §3.3, §4). Simple shear $u^\infty = \dot\gamma\, y\, e_x$: flow axis x, gradient axis y,
 vorticity axis z ($\Omega^\infty = -\tfrac12\dot\gamma e_z$), so a fiber in the shear plane turns *clockwise*: its
 in-plane angle $\varphi$ (from the flow axis towards the gradient axis) decreases,
 $\dot\varphi = -\dot\gamma(r_e^2\sin^2\varphi + \cos^2\varphi)/(r_e^2 + 1)$ for a Jeffery body.

@@ -5,7 +5,7 @@ $q^{mid}_b = q_b \otimes (q_b^{-1} q_{b+1})^{1/2}$, half way between its two bea
 mid-frame is fixed at its rest value $d_b$: $g_b = (t_{1}\cdot\hat r_b, t_{2}\cdot\hat r_b) = 0$ with
 $t_{1,2} = R(q^{mid}_b) e'_{1,2}$, $e'_{1,2} \perp d_b$. Its rate form is $J u = 0$: the bond turns with its
 mid-frame, i.e. with the mean angular velocity $(\omega_b + \omega_{b+1})/2$ of its beads to first order in their
-relative rotation (physics.md §1.3); axial stretching is left to $k_s$ and relative spin about the bond to $k_t$.
+relative rotation (docs/physics.md §1.3); axial stretching is left to $k_s$ and relative spin about the bond to $k_t$.
 It is enforced with Lagrange multipliers in the mobility solve: $f = f^{el} + J^T\lambda$,
 $\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + \kappa g)$, with a weak drift correction of rate $\kappa$
 (`relaxation_rate`, 1/time) that only acts on integration error ($g = 0$ is kept exactly in continuous time).

@@ -1,6 +1,6 @@
 r"""Pair blocks of the grand mobility between two equal beads: as dense matrices and as mat-vecs.
 
-Conventions (physics.md §2.1): $d = x_\alpha - x_\beta$ points from the source bead β to the target bead α;
+Conventions (docs/physics.md §2.1): $d = x_\alpha - x_\beta$ points from the source bead β to the target bead α;
 generalized forces are those the beads exert on the fluid. A pair with $d = 0$ (a bead with itself, or two coincident
 beads) gives exactly the self block, so self and pair terms need no separate code. The dense forms contract the tensor
 expressions with the basis once per pair; the mat-vec forms apply the vector expressions to the bead's stresslet
@@ -58,7 +58,7 @@ def ft_block(d, bead_radius, viscosity):
 def fts_block(d, bead_radius, viscosity):
     r"""Dense 11×11 grand-mobility pair block; rows (U, Ω, −E), columns (F, T, S), E and S in the 5-basis.
 
-    With $a_m = \hat r\cdot Y_m\cdot\hat r$ and $b_m = Y_m\cdot\hat r$ the index forms of physics.md §2.4
+    With $a_m = \hat r\cdot Y_m\cdot\hat r$ and $b_m = Y_m\cdot\hat r$ the index forms of docs/physics.md §2.4
     contract to small products: $Y_m:T_0:Y_n = \tfrac32 a_m a_n$, $Y_m:T_1:Y_n = 2 b_m\cdot b_n - 2a_m a_n$,
     $Y_m:T_2:Y_n = \delta_{mn} + \tfrac12 a_m a_n - 2 b_m\cdot b_n$.
     """

@@ -4,7 +4,7 @@ Durlofsky–Brady–Bossis normalisation (prefactors $1/(6\pi\eta a^n)$ are appl
 For $\rho \ge 2$ the Rotne–Prager–Yamakawa (+Faxén) forms; for $\rho < 2$ the generalized RPY overlap forms of
 Wajnryb et al. (2013) / Zuk et al. (2014). All eleven are continuous and C¹ at $\rho = 2$; at $\rho = 0$ the overlap
 branch equals the self mobility ($x^a = y^a = 1$, $x^c = y^c = 3/4$, $x^m = y^m = z^m = 9/10$, others 0).
-Reference: physics.md §2.4.
+Reference: docs/physics.md §2.4.
 """
 
 from __future__ import annotations
