@@ -13,7 +13,9 @@ absent from the compiled program.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
 from ..energy import AbstractEnergy
@@ -111,6 +113,53 @@ class FlexibleFiber(eqx.Module):
             stresslets=stresslets,
         )
 
+    def elastic_forces(self, state: FiberState):
+        """Generalized forces of all energy terms `(6N,)`: bead forces then torques (force, force·length)."""
+        x, q = state.positions, normalize(state.orientations)
+        pairs = [generalized_forces(term, x, q) for term in self.energies]
+        f = sum((p[0] for p in pairs), start=jnp.zeros_like(x))
+        t = sum((p[1] for p in pairs), start=jnp.zeros_like(x))
+        return jnp.concatenate([f.reshape(-1), t.reshape(-1)])
+
+    def projected_mobility(self, state: FiberState):
+        r"""The mobility $M_P$ `(6N, 6N)` from generalized forces to bead motion on the non-slip constraints.
+
+        $M_P = M - M J^T (J M J^T)^{-1} J M$ with $M$ the level's effective mobility (stresslets eliminated) and
+        $J$ the non-slip constraint Jacobian; $M$ itself without the constraint (1/(force·time) units per block).
+        """
+        x, q = state.positions, normalize(state.orientations)
+        dtype = x.dtype
+        a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
+        m = self.hydrodynamics.linear_response(x, self._flow(dtype), a, eta).m_eff
+        if self.non_slip is None:
+            return m
+        _, jac = self.non_slip.residual_and_jacobian(x, q)
+        mj = m @ jac.T
+        return m - mj @ spd_solve(jac @ mj, mj.T, "Non-slip constraint matrix", check=False)
+
+    def stiff_jacobian(self, t, state: FiberState):
+        r"""The stiff part of $\partial\dot y/\partial y$, `(7N, 7N)` in the coordinates of `ravel_pytree(state)`
+        (positions, then orientations), for the Rosenbrock-W step (`jaxfiber.integrate.RosenbrockW`).
+
+        $J = B\,M_P\,\partial f^{el}/\partial y$: the Hessian of the elastic energy (generalized forces by forward
+        mode, O(N) work each) through the projected mobility $M_P$ (`projected_mobility`), mapped to state rates by
+        $B$ ($\dot x = u$, $\dot q_i = \tfrac12(0,\omega_i)\otimes q_i$). It leaves out the slow terms: the change of
+        the mobility with the positions times the (small, quasi-static) forces, and the imposed flow. Units 1/time.
+        """
+        flat, unravel = ravel_pytree(state)
+        grad_f = jax.jacfwd(lambda z: self.elastic_forces(unravel(z)))(flat)  # (6N, 7N)
+        n = state.positions.shape[0]
+        q = state.orientations
+        w, v = q[:, :1], q[:, 1:]
+        # d/dω of ½ (0, ω) ⊗ q = ½ (-ω·v, w ω + ω × v): first row -vᵀ/2, then (w I - [v]×)/2
+        eye = jnp.eye(3, dtype=q.dtype)
+        skew = jnp.cross(v[:, None, :], eye[None, :, :]).swapaxes(1, 2)  # [v]×: column k is v × e_k
+        e_q = 0.5 * jnp.concatenate([-v[:, None, :], w[:, :, None] * eye - skew], axis=1)  # (N, 4, 3)
+        b_rot = _block_diagonal(e_q)
+        m_p = self.projected_mobility(state)
+        rates = m_p @ grad_f  # (6N, 7N): bead velocities and angular velocities
+        return jnp.concatenate([rates[: 3 * n], b_rot @ rates[3 * n :]], axis=0)
+
     def diagnostics(self, state: FiberState) -> dict:
         """What a saved state records: `{dataset name: array}` (names as in the trajectory file).
 
@@ -137,3 +186,10 @@ class FlexibleFiber(eqx.Module):
         d = self.dynamics(state)
         omega = jnp.concatenate([jnp.zeros_like(d.angular_velocities[:, :1]), d.angular_velocities], -1)
         return FiberState(d.velocities, 0.5 * multiply(omega, state.orientations))
+
+
+def _block_diagonal(blocks):
+    """`(N, r, c)` blocks → the `(N r, N c)` block-diagonal matrix (no Python loop over beads)."""
+    n, r, c = blocks.shape
+    eye = jnp.eye(n, dtype=blocks.dtype)
+    return jnp.einsum("ij,irc->irjc", eye, blocks).reshape(n * r, n * c)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
 from ..flow import LinearFlow, quiescent
@@ -100,6 +102,15 @@ class RigidFiber(eqx.Module):
             out["forces/body_force"] = jnp.broadcast_to(self.body_force.astype(x.dtype), x.shape)
             out["torques/body_force"] = jnp.zeros_like(x)
         return out
+
+    def stiff_jacobian(self, t, state: RigidState):
+        """$\\partial\\dot y/\\partial y$ `(7, 7)` (1/time), coordinates of `ravel_pytree(state)`, by forward mode.
+
+        A rigid body has no elastic relaxation; this exact Jacobian of its 7 state components only lets the
+        Rosenbrock-W step (`jaxfiber.integrate.RosenbrockW`) run rigid fibers as well.
+        """
+        flat, unravel = ravel_pytree(state)
+        return jax.jacfwd(lambda z: ravel_pytree(self.vector_field(t, unravel(z)))[0])(flat)
 
     def vector_field(self, t, state: RigidState) -> RigidState:
         """$d(x_c, q)/dt = (U, \\tfrac12(0, \\Omega)\\otimes q)$."""

@@ -14,6 +14,7 @@ import optimistix as optx
 
 from .._misc import nearest
 from ..hydro import LoopBatchedLU
+from ._rosenbrock import RosenbrockW
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,9 +46,16 @@ class SolverEntry:
         linear solves are `hydro._linalg.LoopBatchedLU` (LU that loops over a vmapped batch on CPU), so a vmap over
         implicit runs (a sweep) cannot hang jaxlib's thread pool.
         """
+        if self.solver_class is RosenbrockW:
+            return RosenbrockW(jacobian=model_stiff_jacobian)
         if self.implicit:
             return self.solver_class(root_finder=optx.Newton(rtol=rtol, atol=atol, linear_solver=LoopBatchedLU()))
         return self.solver_class()
+
+
+def model_stiff_jacobian(t, y, model):
+    """The Rosenbrock-W matrix of a fiber model: `model.stiff_jacobian(t, y)` (the `args` of the solve is the model)."""
+    return model.stiff_jacobian(t, y)
 
 
 def _entries(*entries: SolverEntry) -> dict[str, SolverEntry]:
@@ -58,6 +66,12 @@ SOLVERS: dict[str, SolverEntry] = _entries(
     SolverEntry("tsit5", dfx.Tsit5, True, "explicit Runge-Kutta 5(4), adaptive (the default)"),
     SolverEntry("dopri5", dfx.Dopri5, True, "explicit Dormand-Prince 5(4), adaptive"),
     SolverEntry("dopri8", dfx.Dopri8, True, "explicit Dormand-Prince 8(7), adaptive"),
+    SolverEntry(
+        "rosw",
+        RosenbrockW,
+        True,
+        "linearly implicit Rosenbrock-W (ROS34PW2), the fiber's elastic Jacobian, adaptive: stiff fibers at flat cost",
+    ),
     SolverEntry("kvaerno3", dfx.Kvaerno3, True, "implicit ESDIRK 3(2) for stiff fibers, adaptive"),
     SolverEntry("kvaerno5", dfx.Kvaerno5, True, "implicit ESDIRK 5(4) for stiff fibers, adaptive"),
     SolverEntry("euler", dfx.Euler, False, "explicit Euler, constant step dt0"),
