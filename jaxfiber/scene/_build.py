@@ -17,7 +17,6 @@ from ..integrate import IntegratorOptions, Problem
 from ._keys import ELASTIC_KEYS
 
 # Quaternions here use the host-side NumPy twin of geometry._quaternion (no eager jax.numpy op during set-up).
-_qmatrix = host_to_matrix  # the old private name, still imported by tests/test_scene.py
 
 
 def rest_body_positions(values: Mapping) -> np.ndarray:

@@ -10,8 +10,8 @@ import pytest
 from scene_cases import TINY, TINY_RIGID, tiny
 
 import jaxfiber as jf
+from jaxfiber.geometry import host_to_matrix
 from jaxfiber.geometry._states import FiberState
-from jaxfiber.scene._build import _qmatrix
 from jaxfiber.scene._keys import SCENE_KEYS, keys_table
 from jaxfiber.scene._scene import BUNDLED_SCENES, scene_from_toml
 
@@ -267,7 +267,7 @@ def test_load_scene_errors_name_the_file(tmp_path):
 def test_bundled_scenes_parse_build_and_round_trip(name):
     scene = jf.scene.load_scene(name)
     problem = jf.scene.build(scene)
-    model, y0, save_times, kwargs = problem.model, problem.y0, problem.save_times, problem.options.as_kwargs()
+    model, save_times, kwargs = problem.model, problem.save_times, problem.options.as_kwargs()
     assert scene.name == name
     assert isinstance(model, jf.RigidFiber if scene["fiber.model"] == "rigid" else jf.FlexibleFiber)
     assert save_times[0] == 0 and save_times[-1] == pytest.approx(scene["time.duration"], rel=EXACT)
@@ -373,7 +373,7 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
         }
     )
     problem = jf.scene.build(jf.scene.scene_from_dict(base))
-    m0, y0 = problem.model, problem.y0
+    y0 = problem.y0
     problem = jf.scene.build(jf.scene.scene_from_dict(placed))
     m1, y1 = problem.model, problem.y0
     x1 = np.asarray(y1.positions)
@@ -389,7 +389,7 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
     # frames turned with the shape: body-frame bond vectors are the same before and after
     def body_bonds(y):
         b = np.diff(np.asarray(y.positions), axis=0)
-        return np.stack([_qmatrix(q).T @ v for q, v in zip(np.asarray(y.orientations), b, strict=False)])
+        return np.stack([host_to_matrix(q).T @ v for q, v in zip(np.asarray(y.orientations), b, strict=False)])
 
     assert np.allclose(body_bonds(y0), body_bonds(y1), atol=1e-12)
 
@@ -431,7 +431,7 @@ def test_rigid_scene_builds_center_and_orientation():
 
 
 def test_renamed_effect_keys_still_work_with_a_deprecation_message():
-    """`effects.bending` / `effects.torsion` (before one vocabulary per term) map to `effects.bend` / `effects.twist`."""
+    """`effects.bending` / `effects.torsion` (the names before one vocabulary per term) still work."""
     with pytest.warns(DeprecationWarning, match=r"`effects.bending` is deprecated; it is now `effects.bend`"):
         old = jf.scene.scene_from_dict(tiny(effects={"bending": False}))
     with pytest.warns(DeprecationWarning, match=r"`effects.torsion` is deprecated; it is now `effects.twist`"):

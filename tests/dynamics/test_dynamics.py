@@ -103,7 +103,7 @@ def test_torque_is_derivative_along_rotation():
         phi = np.zeros((5, 3))
         phi[bead, axis] = h
 
-        def e(sign):
+        def e(sign, phi=phi):
             q = multiply(from_rotation_vector(jnp.asarray(sign * phi)), state.orientations)
             return model.energy(FiberState(state.positions, q))
 

@@ -250,7 +250,7 @@ _SHARDED = textwrap.dedent(
 def test_sharded_sweep_equals_single_device_sweep(chunked, tmp_path):
     result, _ = chunked
     assert result.n_devices == 1
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
     env = {
         **os.environ,
         "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
