@@ -62,10 +62,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
-from jaxfiber.hydro._assembly import fts_matrix
-from jaxfiber.hydro._basis import to_five
-from jaxfiber.hydro._linalg import cho_solve
-from jaxfiber.hydro._pair import ft_apply, ft_block, fts_apply, fts_block
+from jaxfiber.hydro import cho_solve, ft_apply, ft_block, fts_apply, fts_block, fts_matrix, to_five
 
 FULL_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)

@@ -18,4 +18,10 @@ from ._levels import (
     spd_solve as spd_solve,
     sym0 as sym0,
 )
-from ._linalg import LoopBatchedLU as LoopBatchedLU
+from ._linalg import LoopBatchedLU as LoopBatchedLU, cho_solve as cho_solve, cholesky as cholesky
+from ._pair import (  # the pair blocks the assembly and the matrix-free products are made of (benchmarks use them)
+    ft_apply as ft_apply,
+    ft_block as ft_block,
+    fts_apply as fts_apply,
+    fts_block as fts_block,
+)

@@ -396,9 +396,7 @@ def test_initial_placement_rotates_positions_and_frames_together(rest):
 
 def test_bend_curvature_starts_from_a_planar_arc_that_satisfies_non_slip():
     kappa = 0.1
-    problem = jf.scene.build(
-        jf.scene.scene_from_dict(tiny(fiber={"n_beads": 6, "initial": {"bend_curvature": kappa}}))
-    )
+    problem = jf.scene.build(jf.scene.scene_from_dict(tiny(fiber={"n_beads": 6, "initial": {"bend_curvature": kappa}})))
     model, y0 = problem.model, problem.y0
     x = np.asarray(y0.positions)
     # circle through three beads has radius 1/κ
