@@ -24,22 +24,15 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 import json
-import math
 import pathlib
 import tomllib
 import types
 import warnings
 from collections.abc import Mapping
 
-import numpy as np
-
 from .._misc import nearest
-from ..dynamics import shear_modulus
-from ..integrate import SOLVERS
-from ._build import build as build, rest_body_positions
+from ._build import build as build
 from ._keys import (
-    ELASTIC_KEYS,
-    FLOWS_WITH_RATE,
     RENAMED_KEYS,
     SCENE_KEYS,
     SECTIONS,
@@ -48,6 +41,7 @@ from ._keys import (
     section_members,
     split_key,
 )
+from ._rules import RULES
 
 BUNDLED_SCENES = (
     "default",
@@ -61,14 +55,6 @@ BUNDLED_SCENES = (
 
 META_KEYS = ("name", "output.path")
 """Keys that describe a run rather than its physics; ignored when a run is resumed."""
-
-
-_MODULI = ("fiber.youngs_modulus", "fiber.shear_modulus")
-_STIFFNESSES = tuple(k for _, k in ELASTIC_KEYS)
-
-
-def _conflict(message: str) -> ValueError:
-    return ValueError(f"Inconsistent scene: {message}.")
 
 
 def _flatten(d, section: str = "", out: dict | None = None) -> dict:
@@ -115,143 +101,13 @@ def _flatten(d, section: str = "", out: dict | None = None) -> dict:
 
 
 def _resolve(given: Mapping, source: str | None) -> dict:
-    """Validated, canonical values for every key (`None` = absent), with cross-key checks."""
+    """Validated, canonical values for every key (`None` = absent), after every cross-key rule (`_rules.RULES`)."""
     v = {k: coerce(k, x) for k, x in given.items() if x is not None}
     r = {k: v.get(k, spec.default) for k, spec in SCENE_KEYS.items()}
     if r["name"] is None:
         r["name"] = pathlib.Path(source).stem if source else "scene"
-    flexible = r["fiber.model"] == "flexible"
-    n = r["fiber.n_beads"]
-    bond = 2 * r["fiber.bead_radius"] + r["fiber.gap"]
-
-    # elasticity: moduli or stiffnesses, flexible only
-    if not flexible:
-        for k in (
-            *_MODULI,
-            *_STIFFNESSES,
-            "fiber.initial.bend_curvature",
-            "effects.excluded_volume_stiffness",
-        ):
-            if k in v:
-                raise _conflict(f"`{k}` is for fiber.model = 'flexible' only, but the model is 'rigid'")
-        if r["effects.excluded_volume"]:
-            raise _conflict("effects.excluded_volume is for fiber.model = 'flexible' only")
-    else:
-        moduli = [k for k in _MODULI if k in v]
-        stiff = [k for k in _STIFFNESSES if k in v]
-        if moduli and stiff:
-            raise _conflict(
-                f"both `{moduli[0]}` and `{stiff[0]}` are given; give either the moduli "
-                "(youngs_modulus, shear_modulus) or the stiffnesses (stretch_stiffness, "
-                "bend_stiffness, twist_stiffness)"
-            )
-        if "fiber.shear_modulus" in v and "fiber.youngs_modulus" not in v:
-            raise _conflict("`fiber.shear_modulus` is given without `fiber.youngs_modulus`")
-        if moduli:
-            if r["fiber.shear_modulus"] is None:
-                r["fiber.shear_modulus"] = shear_modulus(r["fiber.youngs_modulus"])
-        else:
-            for effect, key in ELASTIC_KEYS:
-                if r[effect] and key not in v and n > 1:
-                    raise _conflict(
-                        f"{effect} is on, so the scene needs fiber.youngs_modulus (and optionally "
-                        f"fiber.shear_modulus) or `{key}`; or set {effect} = false"
-                    )
-                if not r[effect] and key in v:
-                    raise _conflict(f"`{key}` is given but {effect} = false")
-        on = r["effects.excluded_volume"]
-        if on and "effects.excluded_volume_stiffness" not in v:
-            raise _conflict("effects.excluded_volume = true needs `effects.excluded_volume_stiffness`")
-        if not on and "effects.excluded_volume_stiffness" in v:
-            raise _conflict("`effects.excluded_volume_stiffness` is given but effects.excluded_volume = false")
-
-    # rest shape
-    helix_keys = [k for k in ("fiber.helix_radius", "fiber.helix_pitch") if k in v]
-    if r["fiber.rest_shape"] == "helix":
-        for k in ("fiber.helix_radius", "fiber.helix_pitch"):
-            if k not in v:
-                raise _conflict(f"fiber.rest_shape = 'helix' needs `{k}`")
-        radius, pitch = r["fiber.helix_radius"], r["fiber.helix_pitch"]
-        reach = math.hypot(2 * radius, pitch / 2)  # the longest chord half a turn can span
-        if n > 1 and reach <= bond:
-            raise _conflict(
-                f"a helix of radius {radius:g} and pitch {pitch:g} cannot hold beads {bond:g} "
-                "apart (2a + gap): "
-                f"need √((2·helix_radius)² + (helix_pitch/2)²) > {bond:g}"
-            )
-    elif helix_keys:
-        raise _conflict(f"`{helix_keys[0]}` is given but fiber.rest_shape = 'straight' (use 'helix')")
-
-    # initial placement
-    d = np.asarray(r["fiber.initial.direction"])
-    if np.linalg.norm(d) == 0:
-        raise bad_value("fiber.initial.direction", list(r["fiber.initial.direction"]), "a non-zero vector")
-    if abs(np.linalg.norm(d) - 1) > 1e-14:  # normalise once (so resolving a resolved scene changes nothing)
-        r["fiber.initial.direction"] = tuple(float(x) for x in d / np.linalg.norm(d))
-    kappa = r["fiber.initial.bend_curvature"]
-    if kappa is not None and kappa != 0:
-        if r["fiber.rest_shape"] != "straight":
-            raise _conflict("`fiber.initial.bend_curvature` needs fiber.rest_shape = 'straight'")
-        if abs(kappa) * bond / 2 >= 1 or n * 2 * math.asin(abs(kappa) * bond / 2) > 2 * math.pi + 1e-12:
-            limit = 2 * math.sin(math.pi / n) / bond
-            raise bad_value(
-                "fiber.initial.bend_curvature",
-                kappa,
-                f"|curvature| ≤ {limit:.6g} so that {n} beads {bond:g} apart fit on the arc without overlapping",
-            )
-    if r["fiber.rest_shape"] == "helix" and n > 2:
-        x = rest_body_positions(r)
-        dist = np.linalg.norm(x[:, None] - x[None], axis=-1)[np.abs(np.subtract.outer(range(n), range(n))) >= 2]
-        if dist.min() < 2 * r["fiber.bead_radius"] * (1 - 1e-9):
-            raise _conflict(
-                f"beads of the helix (radius {r['fiber.helix_radius']:g}, pitch "
-                f"{r['fiber.helix_pitch']:g}) overlap: closest non-neighbours are "
-                f"{dist.min():.4g} apart, less than 2a; raise the pitch"
-            )
-
-    # flow
-    kind = r["flow.type"]
-    if kind in FLOWS_WITH_RATE:
-        r["flow.rate"] = 1.0 if r["flow.rate"] is None else r["flow.rate"]
-        if "flow.velocity_gradient" in v:
-            raise _conflict(f"`flow.velocity_gradient` is given but flow.type = {kind!r} (use 'velocity_gradient')")
-    else:
-        if "flow.rate" in v:
-            raise _conflict(f"`flow.rate` is given but flow.type = {kind!r} takes no rate")
-        if kind == "velocity_gradient":
-            if "flow.velocity_gradient" not in v:
-                raise _conflict("flow.type = 'velocity_gradient' needs `flow.velocity_gradient` (3×3, 1/time)")
-            L = np.asarray(r["flow.velocity_gradient"])
-            if abs(np.trace(L)) > 1e-10 * max(np.abs(L).max(), 1e-300):
-                raise bad_value(
-                    "flow.velocity_gradient",
-                    [list(row) for row in r["flow.velocity_gradient"]],
-                    f"traceless (incompressible flow), but the trace is {np.trace(L):.6g}",
-                )
-        elif "flow.velocity_gradient" in v:
-            raise _conflict("`flow.velocity_gradient` is given but flow.type = 'quiescent'")
-
-    # integrator and time
-    solver = r["integrator.solver"]
-    if not SOLVERS[solver].adaptive and r["integrator.dt0"] is None:
-        raise _conflict(f"integrator.solver = {solver!r} is a fixed-step solver and needs `integrator.dt0` (time)")
-    duration, interval = r["time.duration"], r["time.save_interval"]
-    for k in ("time.duration", "time.save_interval"):
-        if r[k] is None:
-            raise ValueError(f"Scene key `{k}` is required ({SCENE_KEYS[k].unit}).")
-    if interval > duration:
-        raise bad_value("time.save_interval", interval, f"≤ time.duration = {duration:g}")
-    ratio = duration / interval
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise bad_value("time.save_interval", interval, f"a whole fraction of time.duration = {duration:g}")
-    if not SOLVERS[solver].adaptive:
-        per_segment = r["time.segment_saves"] * interval / r["integrator.dt0"]
-        if per_segment > r["integrator.max_steps"]:
-            raise _conflict(
-                f"{per_segment:.0f} fixed steps of dt0 = {r['integrator.dt0']:g} per segment "
-                "exceed "
-                f"integrator.max_steps = {r['integrator.max_steps']}"
-            )
+    for rule in RULES:
+        rule(v, r)
     return r
 
 

@@ -239,7 +239,7 @@ _SHARDED = textwrap.dedent(
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     from jaxfiber.apps import sweep
-    from tests.test_sweep import CHUNK, VARY, base_scene
+    from tests.apps.test_sweep import CHUNK, VARY, base_scene
     assert len(jax.devices()) == 2, jax.devices()
     two = sweep(base_scene(), VARY, chunk_size=CHUNK, progress=False)
     np.savez(sys.argv[1], positions=two.positions, ok=two.ok, n_devices=two.n_devices)
