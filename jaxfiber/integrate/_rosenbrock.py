@@ -23,6 +23,10 @@ with $J$ held fixed: the method's order conditions do not depend on $J$, so leav
 changes a gradient only at the level of the local error (checked against finite differences in the tests). The
 linear algebra is `hydro._linalg`'s LU, which never issues a batched
 LAPACK call on CPU, so a `vmap` over runs (a sweep) is safe; everything is differentiable (adjoints through the step).
+
+**Limit (measured).** The matrix is frozen at the start of a step while a fiber in flow turns: its stiff directions
+turn by $\theta = \omega h$ within the step, and the mismatch $h\lambda\theta$ must stay O(1), so the steps still
+shrink as $(\lambda\omega)^{-1/2}$ (about 1.6× more steps per decade of $E^*$, the same with the exact Jacobian).
 """
 
 from __future__ import annotations
