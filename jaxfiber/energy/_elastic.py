@@ -62,7 +62,8 @@ class Stretch(AbstractEnergy):
     rest_length: Array = eqx.field(converter=lambda v: scalar_param(v, "rest_length", "length"))
 
     def __call__(self, positions, orientations):
-        return stretch_energy(positions, self.stiffness, self.rest_length)
+        dtype = positions.dtype  # parameters follow the state's dtype (float32 in, float32 out)
+        return stretch_energy(positions, self.stiffness.astype(dtype), self.rest_length.astype(dtype))
 
 
 class Bend(AbstractEnergy):
@@ -73,7 +74,8 @@ class Bend(AbstractEnergy):
     rest_rotations: Array
 
     def __call__(self, positions, orientations):
-        return bend_energy(orientations, self.stiffness, self.rest_rotations)
+        dtype = orientations.dtype
+        return bend_energy(orientations, self.stiffness.astype(dtype), jnp.asarray(self.rest_rotations, dtype))
 
 
 class Twist(AbstractEnergy):
@@ -84,4 +86,5 @@ class Twist(AbstractEnergy):
     rest_rotations: Array
 
     def __call__(self, positions, orientations):
-        return twist_energy(orientations, self.stiffness, self.rest_rotations)
+        dtype = orientations.dtype
+        return twist_energy(orientations, self.stiffness.astype(dtype), jnp.asarray(self.rest_rotations, dtype))

@@ -250,3 +250,7 @@ def test_float32_in_float32_out(name):
         weak = (Bend if name == "bend" else Twist)(KB, term32.rest_rotations)
     assert energy(weak, x32, q32).dtype == jnp.float32
     assert energy(terms(rest)[name], x, q).dtype == jnp.float64
+    # float64 parameters (a model built in float64) on a float32 state: the state's dtype wins
+    u_mixed = energy(terms(rest)[name], x32, q32)
+    assert u_mixed.dtype == jnp.float32
+    assert float(u_mixed) == pytest.approx(u64, rel=1e-4)
