@@ -54,6 +54,7 @@ def check_positive_scalar(value, name: str, unit: str, dtype):
 def nearest(word: str, options: Iterable[str]) -> str:
     """' Did you mean X?' for a misspelt key, or an empty string."""
     options = list(options)
+    case = [o for o in options if o.lower() == word.lower() and o != word]  # 'FTS' for 'fts'
     swapped = [o for o in options if sorted(o) == sorted(word) and o != word]  # transposed letters
-    match = swapped or difflib.get_close_matches(word, options, n=1, cutoff=0.6)
+    match = case or swapped or difflib.get_close_matches(word, options, n=1, cutoff=0.6)
     return f" Did you mean {match[0]!r}?" if match else ""

@@ -86,6 +86,7 @@ def test_dotted_keys_are_accepted_and_checked():
         (tiny(fiber={"bead_radius": "1"}), r"`fiber.bead_radius` = '1' .*a finite number"),
         (tiny(fiber={"bead_radius": math.inf}), r"`fiber.bead_radius` = inf"),
         (tiny(fiber={"model": "soft"}), r"`fiber.model` = 'soft' .*one of 'flexible', 'rigid'"),
+        (tiny(hydrodynamics={"level": "FTS"}), r"`hydrodynamics.level` = 'FTS' .*'fts'\. Did you mean 'fts'\?"),
         (
             tiny(flow={"type": "simple_sheer"}),
             r"`flow.type` = 'simple_sheer' .*Did you mean 'simple_shear'",
