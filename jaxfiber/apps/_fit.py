@@ -122,7 +122,7 @@ def fit(
     """
     started = time.perf_counter()
     names = canonical_parameters(params)
-    _check_options(loss, optimizer, adjoint, max_iterations, tolerance)
+    _check_options(loss, optimizer, adjoint, max_iterations, tolerance, learning_rate)
     setup = _set_up(scene_or_builder, target, names, loss, adjoint)
     lr = learning_rate if learning_rate is not None else default_learning_rate(optimizer)
     traces_before = trace_count()
@@ -144,7 +144,7 @@ def fit(
     return result
 
 
-def _check_options(loss: str, optimizer: str, adjoint: str, max_iterations: int, tolerance: float) -> None:
+def _check_options(loss: str, optimizer: str, adjoint: str, max_iterations: int, tolerance: float, learning_rate):
     """Raise `ValueError` (with a suggestion for a misspelt name) for a bad setting of `fit`."""
     if optimizer not in OPTIMIZERS:
         raise ValueError(
@@ -159,6 +159,11 @@ def _check_options(loss: str, optimizer: str, adjoint: str, max_iterations: int,
         raise ValueError(f"`max_iterations` must be ≥ 0, got {max_iterations}.")
     if not (tolerance >= 0 and math.isfinite(tolerance)):
         raise ValueError(f"`tolerance` must be a finite number ≥ 0, got {tolerance!r}.")
+    if learning_rate is not None and not (math.isfinite(learning_rate) and learning_rate > 0):
+        raise ValueError(
+            f"`learning_rate` (CLI --learning-rate) must be a finite number > 0 (step per unit log-parameter), "
+            f"got {learning_rate!r}; leave it out for the optimizer's default."
+        )
 
 
 @dataclasses.dataclass(frozen=True)

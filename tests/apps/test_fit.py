@@ -313,6 +313,12 @@ def test_bad_parameter_names(target, params, match):
         jf.apps.fit(helix_scene(), target, params, progress=False)
 
 
+@pytest.mark.parametrize("learning_rate", [float("nan"), 0.0, -0.1, float("inf")])
+def test_bad_learning_rate_is_refused_before_anything_runs(target, learning_rate):
+    with pytest.raises(ValueError, match=r"`learning_rate` \(CLI --learning-rate\) must be a finite number > 0"):
+        jf.apps.fit(helix_scene(), target, ("k_b",), learning_rate=learning_rate, progress=False)
+
+
 def test_parameter_of_an_absent_term_is_named():
     scene = helix_scene().replace(**{"effects.twist": False, "fiber.twist_stiffness": None})
     x = np.zeros((5, 5, 3))
