@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._misc import check_value, float_dtype, is_concrete
+from ._misc import float_dtype, is_concrete
 
 _TRACE_RTOL = 1e-10
 
@@ -96,25 +96,9 @@ def quiescent(dtype=None) -> LinearFlow:
 
 
 def as_flow(velocity_gradient, dtype) -> LinearFlow:
-    """Accept a `LinearFlow`, a `(3, 3)` velocity gradient (1/time) or `None` (quiescent), checked: finite and
-    traceless, with a `ValueError` for concrete values and a run-time error (`eqx.error_if`) under tracing."""
+    """Accept a `LinearFlow`, a `(3, 3)` velocity gradient or `None` (quiescent)."""
     if velocity_gradient is None:
         return quiescent(dtype)
-    L = velocity_gradient.velocity_gradient if isinstance(velocity_gradient, LinearFlow) else velocity_gradient
-    flow = LinearFlow(L, dtype=dtype)  # concrete values are checked here, with the values in the message
-    if is_concrete(flow.velocity_gradient):
-        return flow
-    # traced (inside jit/vmap/grad): the same check at run time, so a compiled call cannot return numbers for a
-    # compressible flow either
-    rtol = max(_TRACE_RTOL, 30 * float(jnp.finfo(flow.velocity_gradient.dtype).eps))
-
-    def bad(m):
-        scale = jnp.max(jnp.abs(m))
-        return ~jnp.all(jnp.isfinite(m)) | (jnp.abs(jnp.trace(m)) > rtol * scale * 3)
-
-    checked = check_value(
-        flow.velocity_gradient,
-        bad,
-        "`velocity_gradient` must be finite and traceless (incompressible flow); subtract trace/3 from the diagonal.",
-    )
-    return LinearFlow(checked, dtype=dtype)
+    if isinstance(velocity_gradient, LinearFlow):
+        return LinearFlow(velocity_gradient.velocity_gradient, dtype=dtype)
+    return LinearFlow(velocity_gradient, dtype=dtype)

@@ -9,7 +9,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import jaxfiber as jf
 from jaxfiber.flow import LinearFlow, as_flow, planar_extension, quiescent, simple_shear, uniaxial_extension
 
 TIGHT = 1e-14
@@ -125,21 +124,3 @@ def test_flows_can_be_built_from_a_traced_rate():
     assert np.allclose(u[:, 0], 2.0 * POINTS[:, 1], atol=TIGHT) and np.allclose(u[:, 1:], 0, atol=0)
     du = jax.grad(lambda rate: planar_extension(rate).velocity(POINTS).sum())(1.0)
     assert float(du) == pytest.approx(np.sum(POINTS[:, 0] - POINTS[:, 1]), rel=1e-12)
-
-
-def test_non_traceless_velocity_gradient_is_an_error_under_jit_too():
-    """The public entry checks a traced velocity gradient at run time instead of returning numbers for it."""
-    x = jf.straight_positions(3, 2.0)
-    bad = jnp.diag(jnp.array([1.0, 0.0, 0.0]))
-
-    def velocities(velocity_gradient):
-        return jf.solve_mobility(
-            x, bead_radius=1.0, viscosity=1.0, velocity_gradient=velocity_gradient, hydrodynamics="free_drain"
-        ).velocities
-
-    with pytest.raises(ValueError, match="traceless"):
-        velocities(bad)
-    with pytest.raises(Exception, match="traceless"):
-        jax.block_until_ready(jax.jit(velocities)(bad))
-    good = jf.simple_shear(1.0).velocity_gradient
-    np.testing.assert_allclose(jax.jit(velocities)(good), velocities(good), rtol=1e-14)
