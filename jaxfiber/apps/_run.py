@@ -10,11 +10,12 @@ from __future__ import annotations
 import os
 import time
 
+from ..io import WriteError
 from ..scene import Scene, build
 from ._progress import Progress
 from ._run_plan import SegmentPlan, open_output
 from ._run_result import RunResult as RunResult, format_rheology as format_rheology, safe_rheology_summary
-from ._run_segments import SegmentLoop, progress_detail, shear_rate, status_after
+from ._run_segments import SegmentLoop, progress_detail, row_layout, shear_rate, status_after
 
 
 def _output_path(scene, output, resume: bool, force: bool) -> str:
@@ -55,6 +56,8 @@ def run_scene(
 
     Raises:
         FileExistsError: `output` exists and neither `force` nor `resume` is set.
+        jaxfiber.io.WriteError: the file could not be written (disk full, I/O error); the message names the file
+            and the cause, and the file keeps every segment committed before (resumable once fixed).
         ValueError: `resume` with a different scene, a failed run, or both `resume` and `force`.
     """
     path = _output_path(scene, output, resume, force)
@@ -62,24 +65,25 @@ def run_scene(
     started = time.perf_counter()
     problem = build(scene)
     plan = SegmentPlan(problem.save_times, scene["time.segment_saves"])
-    f, start = open_output(scene, path, plan, problem.y0, resume=resume, force=force)
+    layout = lambda: row_layout(problem.model, problem.y0, plan)
+    f, start = open_output(scene, path, plan, problem.y0, resume=resume, force=force, layout=layout)
     t0 = plan.start_time(start.segment)
     bar = Progress("run", total=plan.duration, done=t0, enabled=progress and start.segment < plan.n_segments)
     bar.update(t0, progress_detail(t0, plan.duration) + "  compiling and integrating the first segment…")
-    loop = SegmentLoop(problem, f, plan, start, bar)
-    status = "running"
-    f.set_attrs(status=status)
+    loop = SegmentLoop(problem, f, plan, start, bar, lambda: start.wall_time + time.perf_counter() - started)
+    status, stopped = "running", None
     try:
+        f.set_attrs(status=status)
         status = loop.run(max_segments)
     except BaseException as e:
-        status = status_after(e, plan.saved_time(len(f), empty=0.0)) or status
+        status, stopped = status_after(e, plan.saved_time(len(f), empty=0.0)) or status, e
         raise
     finally:
         bar.close()
         wall = time.perf_counter() - started
         n_saved = len(f)
+        rheology = safe_rheology_summary(f, shear_rate(problem.model))
         try:
-            rheology = safe_rheology_summary(f, shear_rate(problem.model))
             f.finish(
                 status=status,
                 wall_time=start.wall_time + wall,
@@ -87,6 +91,9 @@ def run_scene(
                 rejected_steps=loop.rejected_steps,
                 rheology=rheology,
             )
+        except WriteError:
+            if not isinstance(stopped, WriteError):  # after a write error the last commit stands as it is
+                raise
         finally:
             f.close()
     result = RunResult(

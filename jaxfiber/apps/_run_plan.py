@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..io import TrajectoryFile, trajectory_attrs
+from ..io import TrajectoryFile, check_new_output, trajectory_attrs
 from ..scene import Scene, scene_from_toml
 
 
@@ -118,7 +118,7 @@ def _dtype(y0):
     return jax.tree_util.tree_leaves(y0)[0].dtype
 
 
-def _new_file(scene: Scene, path: str, plan: SegmentPlan, y0, force: bool) -> tuple[TrajectoryFile, Start]:
+def _new_file(scene: Scene, path: str, plan: SegmentPlan, y0, force: bool, layout) -> tuple[TrajectoryFile, Start]:
     attrs = trajectory_attrs(
         scene=scene.to_toml(),
         scene_name=scene.name,
@@ -129,7 +129,10 @@ def _new_file(scene: Scene, path: str, plan: SegmentPlan, y0, force: bool) -> tu
         hydrodynamics=scene["hydrodynamics.level"],
         segment_saves=plan.per,
     )
-    return TrajectoryFile.create(path, attrs, chunk=plan.per, force=force), Start(0, y0)
+    check_new_output(path, force=force, resumable=True)  # before the layout's compilation
+    rows = layout()
+    f = TrajectoryFile.create(path, attrs, chunk=plan.per, force=force, layout=rows, rows=plan.last + 1)
+    return f, Start(0, y0)
 
 
 def _reopened_file(scene: Scene, path: str, plan: SegmentPlan, y0) -> tuple[TrajectoryFile, Start]:
@@ -147,13 +150,14 @@ def _reopened_file(scene: Scene, path: str, plan: SegmentPlan, y0) -> tuple[Traj
     return f, Start(j0, y, steps, rejected, float(attrs.get("wall_time", 0.0)))
 
 
-def open_output(scene: Scene, path: str, plan: SegmentPlan, y0, *, resume: bool, force: bool):
-    """The output file and where the run starts: a new file (refused if it exists, unless `force`), or with
-    `resume` the existing one cut back to its last segment boundary (`check_resumable` first).
+def open_output(scene: Scene, path: str, plan: SegmentPlan, y0, *, resume: bool, force: bool, layout):
+    """The output file and where the run starts: a new file laid out by `layout()` (dataset → `(row shape, dtype)`;
+    crash-consistent, `jaxfiber.io.TrajectoryFile`; refused if it exists, unless `force`), or with `resume` the
+    existing one cut back to its last committed segment boundary (`check_resumable` first).
 
     Returns:
         `(TrajectoryFile, Start)`.
     """
     if resume:
         return _reopened_file(scene, path, plan, y0)
-    return _new_file(scene, path, plan, y0, force)
+    return _new_file(scene, path, plan, y0, force, layout)

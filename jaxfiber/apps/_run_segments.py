@@ -15,7 +15,7 @@ import numpy as np
 
 from ..analysis._stress import continued_angle, saved_rheology_rows
 from ..integrate import last_finite_index, result_message, simulate
-from ..io import TrajectoryFile
+from ..io import TrajectoryFile, WriteError
 from ._progress import Progress
 from ._run_plan import SegmentPlan, Start
 
@@ -66,6 +66,24 @@ def _first_rows(tree, k):
     return jax.tree.map(keep, tree)
 
 
+def segment_rows(model, host, ts, first: int, k: int, previous_angle) -> dict:
+    """The rows `first … k` of a segment's host states `host` at the save times `ts`: every dataset of the file
+    (diagnostics, rheology rows, `time`)."""
+    ys = _first_rows(host, k)
+    rows = {name: np.asarray(a)[first : k + 1] for name, a in batch_diagnostics(model, ys).items()}
+    rows.update(rheology_rows(model, rows, previous_angle))
+    rows["time"] = np.asarray(ts[first : k + 1])
+    return rows
+
+
+def row_layout(model, y0, plan: SegmentPlan) -> dict:
+    """Dataset path → `(row shape, dtype)` of everything a run of `model` writes: the rows of a segment of copies
+    of `y0` (the diagnostics compile here once, as the segments would; no integration)."""
+    host = jax.tree.map(lambda a: np.repeat(np.asarray(a)[None], plan.per + 1, axis=0), y0)
+    rows = segment_rows(model, host, plan.times(0), 0, 0, None)
+    return {name: (np.shape(a)[1:], np.asarray(a).dtype) for name, a in rows.items()}
+
+
 def error_message(e: BaseException) -> str:
     """The first line of an error raised inside the integration (or its type's name)."""
     text = str(e).strip()
@@ -85,10 +103,12 @@ def failed_status(message: str, ts, t_saved: float) -> str:
 
 def status_after(exc: BaseException, t_saved: float) -> str | None:
     """Status of a run stopped by the exception `exc` (which propagates) with its last saved state at `t_saved`:
-    Ctrl-C is resumable, any other error (a bug, an I/O error) is a failure; None for the others (e.g.
-    `SystemExit`), which leave the status as it was."""
+    Ctrl-C and a write error (disk full, ...) are resumable, any other error (a bug) is a failure; None for the
+    others (e.g. `SystemExit`), which leave the status as it was."""
     if isinstance(exc, KeyboardInterrupt):
         return f"interrupted at t = {t_saved:g}; resume to continue"
+    if isinstance(exc, WriteError):  # the committed states are intact: fix the disk and resume
+        return f"interrupted by a write error at t = {t_saved:g} ({exc}); resume to continue"
     if isinstance(exc, Exception):
         return f"failed: {type(exc).__name__}: {exc}"
     return None
@@ -106,11 +126,12 @@ class SegmentLoop:
     readable when the loop stops on an exception.
     """
 
-    def __init__(self, problem, f: TrajectoryFile, plan: SegmentPlan, start: Start, bar: Progress):
+    def __init__(self, problem, f: TrajectoryFile, plan: SegmentPlan, start: Start, bar: Progress, wall_time=None):
         self.model, self.kwargs = problem.model, problem.options.as_kwargs()
         self.f, self.plan, self.bar = f, plan, bar
         self.first, self.y = start.segment, start.y
         self.steps, self.rejected_steps, self.done = start.steps, start.rejected_steps, 0
+        self.wall_time = wall_time or (lambda: start.wall_time)
 
     def run(self, max_segments: int | None = None) -> str:
         """Integrate every remaining segment (at most `max_segments`); the run's status."""
@@ -147,9 +168,7 @@ class SegmentLoop:
 
     def _append(self, host, ts, first: int, k: int) -> None:
         f = self.f
-        ys = _first_rows(host, k)
-        rows = {name: np.asarray(a)[first : k + 1] for name, a in batch_diagnostics(self.model, ys).items()}
         previous = f.row("angle", len(f) - 1) if len(f) and "angle" in f else None
-        rows.update(rheology_rows(self.model, rows, previous))
-        rows["time"] = ts[first : k + 1]
-        f.append(rows)  # units from the file schema, `jaxfiber.io.UNITS`
+        rows = segment_rows(self.model, host, ts, first, k, previous)
+        # the rows and the counters of this segment are committed together (units: `jaxfiber.io.UNITS`)
+        f.append(rows, steps=self.steps, rejected_steps=self.rejected_steps, wall_time=self.wall_time())

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import os
 import shlex
+import signal
 import sys
 
-from ._codes import EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_OK
+from ._codes import EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 
 
 def add_parser(sub) -> None:
@@ -29,18 +30,34 @@ def resume_command(scene: str | None, output: str) -> str:
     return " ".join(shlex.quote(w) for w in words)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would be, so that a terminated run stops as an interrupted one does."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated
+
+
 def handle(args) -> int:
     from ..apps import run_scene
+    from ..io import WriteError
     from ..scene import default_scene, load_scene
 
     scene = load_scene(args.scene) if args.scene else default_scene()
     output = args.output or scene["output.path"]
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)  # SIGTERM (a job scheduler, kill) as Ctrl-C
     try:
         result = run_scene(scene, output, resume=args.resume, force=args.force, progress=not args.quiet)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
         hint = f"; continue with `{resume_command(args.scene, output)}`" if os.path.exists(output) else ""
-        print(f"jaxfiber: interrupted{hint}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"jaxfiber: {what}{hint}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
+    except WriteError as e:
+        print(f"jaxfiber: run failed: {e}", file=sys.stderr)
+        return EXIT_FAILED_RUN
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if not result.ok:
         print(f"jaxfiber: run {result.status}", file=sys.stderr)
         return EXIT_FAILED_RUN

@@ -13,6 +13,7 @@ One module per kind of file, each documenting its layout (datasets, their shapes
 from ._common import (
     check_new_output as check_new_output,
     create_or_refuse as create_or_refuse,
+    open_h5 as open_h5,
     package_versions as package_versions,
 )
 from ._fit_file import read_fit as read_fit, write_fit as write_fit
@@ -21,6 +22,7 @@ from ._trajectory import (
     DIMENSIONS as DIMENSIONS,
     UNITS as UNITS,
     TrajectoryFile as TrajectoryFile,
+    WriteError as WriteError,
     read_output as read_output,
     trajectory_attrs as trajectory_attrs,
     unit_of as unit_of,

@@ -59,6 +59,28 @@ def check_new_output(path, *, force: bool = False, resumable: bool = False) -> s
     return path
 
 
+def open_h5(path, mode: str = "r", *, what: str = "file") -> h5py.File:
+    """Open an existing HDF5 file; a missing file, or one that is not HDF5 (or is truncated), is refused with a
+    message naming `path` (`what` says what it should be, e.g. `"trajectory file"`).
+
+    Raises:
+        FileNotFoundError: `path` does not exist. ValueError: `path` is not a readable HDF5 file.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"No {what} {path!r}.")
+    if os.path.isdir(path):
+        raise ValueError(f"{path!r} is a folder, not an HDF5 {what}.")
+    try:
+        return h5py.File(path, mode)
+    except OSError as e:
+        cause = str(e).splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(
+            f"{path!r} is not a readable HDF5 {what} (not HDF5, or truncated: {cause}); "
+            f"give a file that jaxfiber wrote."
+        ) from None
+
+
 def create_or_refuse(path, *, force: bool = False, resumable: bool = False) -> h5py.File:
     """A new, empty HDF5 file at `path` open for writing, stamped `created` (ISO time); refused as
     `check_new_output` refuses (missing folder; existing file without `force`)."""

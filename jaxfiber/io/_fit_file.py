@@ -15,12 +15,10 @@ Attributes: `parameter_names`, `fitted`, `initial`, `units` (JSON), `final_loss`
 from __future__ import annotations
 
 import json
-import os
 
-import h5py
 import numpy as np
 
-from ._common import create_or_refuse, decode_attrs, stamp_provenance
+from ._common import create_or_refuse, decode_attrs, open_h5, stamp_provenance
 
 _JSON_ATTRS = ("parameter_names", "fitted", "initial", "units", "versions")
 
@@ -59,7 +57,7 @@ def write_fit(result, path, *, force: bool = False) -> None:
 
 def read_fit(path) -> dict:
     """Read a fit file: `{"loss", "grad_norm", "parameters", "attrs"}` (JSON attributes decoded)."""
-    with h5py.File(os.fspath(path), "r") as f:
+    with open_h5(path, what="fit file") as f:
         return {
             "loss": f["loss"][:],
             "grad_norm": f["grad_norm"][:],

@@ -21,12 +21,11 @@ a failed member after its failure are not finite.
 from __future__ import annotations
 
 import json
-import os
 
 import h5py
 import numpy as np
 
-from ._common import create_or_refuse, decode_attrs, stamp_provenance
+from ._common import create_or_refuse, decode_attrs, open_h5, stamp_provenance
 
 
 def write_sweep(path, arrays: dict, vary: dict, grid: dict, scenes, attrs: dict, *, force: bool = False) -> None:
@@ -70,7 +69,7 @@ def write_sweep(path, arrays: dict, vary: dict, grid: dict, scenes, attrs: dict,
 def read_sweep(path) -> dict:
     """Read a sweep file into NumPy arrays: datasets, `"vary"` and `"grid"` dicts, `"scenes"` and `"attrs"`."""
     out: dict = {}
-    with h5py.File(os.fspath(path), "r") as f:
+    with open_h5(path, what="sweep file") as f:
         out["attrs"] = decode_attrs(f.attrs, ("keys", "shape", "versions"))
         for name, obj in f.items():
             if isinstance(obj, h5py.Group):

@@ -18,9 +18,15 @@ velocities in length/time, angular velocities in rad/time, forces in force, torq
 force·length, quaternions (w, x, y, z; body → lab) and the intrinsic quantities dimensionless (their definitions:
 docs/physics.md §4).
 
-Every dataset is resizable along its first axis, chunked by output segment and compressed; a run
-appends one segment at a time and flushes, so an interrupted run keeps what it computed. `time` is
-written last in each append, so its length is the number of complete saved states.
+Crash consistency (`jaxfiber run`): the file is laid out in full before the first segment (`_layout.lay_out`:
+every dataset at its final length, contiguous, NaN until written; built under a temporary name and renamed into
+place), each segment's rows are written in place, flushed and fsynced, and only then committed in the commit
+record `commit/record` (`_commit`: two checksummed slots, the newer intact one counts). A segment write changes no
+HDF5 metadata, so a kill or a failed write at any instant leaves a file whose committed rows are exactly the rows
+written before; `read_output`, `TrajectoryFile` and `--resume` read only those, and the record also carries the
+run's changing attributes (`status`, `wall_time`, the step counters, the rheology summary). Files written without a
+layout (`append` on a new `TrajectoryFile`, e.g. fit targets; files of earlier versions) grow instead: chunked by
+segment, compressed, `time` written last so that its length counts the complete saved states.
 
 Dimension scales (HDF5, as netCDF-4 reads them): `time` is the scale of every dataset's first axis, so
 `xarray.open_dataset(path, engine="h5netcdf")` gives `time` as a coordinate (`group="forces"` or `"torques"`
@@ -29,8 +35,9 @@ for the per-term datasets). The other axes are attached to fixed-size label scal
 (`"x"`, `"y"`, `"z"`: the two indices of a 3 × 3 tensor). The label scales are not trajectory data:
 `read_output`, `TrajectoryFile.dataset_names` and the `units` attribute leave them out.
 
-File attributes: `scene` (resolved TOML text), `scene_name`, `scene_source`, `versions` and
-`units` (JSON), `dtype`, `model`, `n_beads`, `hydrodynamics`, `segment_saves`, `status`
+File attributes (those that change during a run from the commit record, merged in by `read_output` and
+`TrajectoryFile.attrs`, with `committed_rows`): `scene` (resolved TOML text), `scene_name`, `scene_source`,
+`versions` and `units` (JSON), `dtype`, `model`, `n_beads`, `hydrodynamics`, `segment_saves`, `status`
 (`"running"`, `"successful"`, `"incomplete: …"`, `"interrupted …"` or `"failed: …"`), `wall_time`
 (s, summed over resumed runs), `steps`, `accepted_steps`, `rejected_steps`, `created`; with shear also
 `rotation_period` (time of the first full revolution, NaN if none), `n_periods` (whole periods saved),
@@ -42,129 +49,124 @@ from __future__ import annotations
 
 import json
 import os
+import re
 
 import h5py
 import numpy as np
 
-from ._common import create_or_refuse, decode_attrs, package_versions
-
-JSON_ATTRS = ("versions", "units")
-
-UNITS = {
-    "time": "time",
-    "positions": "length",
-    "center": "length",
-    "orientations": "1 (unit quaternion w, x, y, z; body → lab)",
-    "orientation": "1 (unit quaternion w, x, y, z; body → lab)",
-    "velocities": "length/time",
-    "velocity": "length/time",
-    "angular_velocities": "rad/time",
-    "angular_velocity": "rad/time",
-    "forces": "force",
-    "torques": "force·length",
-    "hydrodynamic_forces": "force",
-    "hydrodynamic_torques": "force·length",
-    "stresslets": "force·length",
-    "stresslet": "force·length",
-    "particle_stresslet": "force·length",
-    "intrinsic_viscosity": "1 ([η] = S_xy/(η γ̇ V_p), V_p = N·4/3·π a³)",
-    "n1": "1 ([N1] = (S_xx − S_yy)/(η γ̇ V_p))",
-    "n2": "1 ([N2] = (S_yy − S_zz)/(η γ̇ V_p))",
-    "angle": "rad (in-plane angle of x_N − x_1 from the flow axis, unwrapped)",
-}
-"""Unit of each dataset (`forces/<term>` and `torques/<term>` under their group's name)."""
-
-_BEAD_VECTOR = ("time", "bead", "xyz")
-DIMENSIONS = {
-    "time": ("time",),
-    "positions": _BEAD_VECTOR,
-    "orientations": ("time", "bead", "quaternion"),
-    "velocities": _BEAD_VECTOR,
-    "angular_velocities": _BEAD_VECTOR,
-    "forces": _BEAD_VECTOR,
-    "torques": _BEAD_VECTOR,
-    "hydrodynamic_forces": _BEAD_VECTOR,
-    "hydrodynamic_torques": _BEAD_VECTOR,
-    "stresslets": ("time", "bead", "row", "col"),
-    "center": ("time", "xyz"),
-    "orientation": ("time", "quaternion"),
-    "velocity": ("time", "xyz"),
-    "angular_velocity": ("time", "xyz"),
-    "stresslet": ("time", "row", "col"),
-    "particle_stresslet": ("time", "row", "col"),
-    "angle": ("time",),
-    "intrinsic_viscosity": ("time",),
-    "n1": ("time",),
-    "n2": ("time",),
-}
-"""Dimension names of each dataset's axes (keyed like `UNITS`); the first is always `time`."""
-
-_LABELS = {"xyz": ("x", "y", "z"), "quaternion": ("w", "x", "y", "z"), "row": ("x", "y", "z"), "col": ("x", "y", "z")}
-_LABEL_UNITS = {"bead": "1 (bead index, from 0)", "xyz": "component", "quaternion": "component"}
-_SUMMARY_ATTRS = ("effective_aspect_ratio", "orbit_constant", "orbit_class")
+from ._commit import RECORD, encode_slot, latest
+from ._common import check_new_output, create_or_refuse, decode_attrs, open_h5
+from ._faults import checkpoint
+from ._layout import (
+    DIMENSIONS as DIMENSIONS,
+    JSON_ATTRS,
+    SUMMARY_ATTRS,
+    UNITS as UNITS,
+    dress,
+    lay_out,
+    trajectory_attrs as trajectory_attrs,
+    unit_of,
+)
 
 
-def unit_of(name: str) -> str:
-    """Unit of a trajectory dataset (`"positions"`, `"forces/bend"`, …)."""
-    return UNITS[name.split("/")[0]]
+class WriteError(OSError):
+    """A trajectory file could not be written (disk full, I/O error, ...); the message names the file and the
+    cause. What was committed before it stays readable."""
 
 
-def trajectory_attrs(
-    *,
-    scene: str,
-    scene_name: str,
-    scene_source: str,
-    dtype: str,
-    model: str,
-    n_beads: int,
-    hydrodynamics: str,
-    segment_saves: int,
-) -> dict:
-    """The attributes of a new trajectory file: the given scene description (`scene` the resolved TOML text,
-    `dtype` e.g. `"float64"`, `model` `"flexible"` or `"rigid"`, `segment_saves` saves per output segment), the
-    package versions, status `"running"` and zero counters (`wall_time` in s)."""
-    return dict(
-        scene=scene,
-        scene_name=scene_name,
-        scene_source=scene_source,
-        versions=package_versions(),
-        units={},
-        dtype=dtype,
-        model=model,
-        n_beads=n_beads,
-        hydrodynamics=hydrodynamics,
-        segment_saves=segment_saves,
-        status="running",
-        wall_time=0.0,
-        steps=0,
-        accepted_steps=0,
-        rejected_steps=0,
-    )
+def _cause(e: BaseException) -> str:
+    """The cause of an OS or HDF5 error in a few words (HDF5's `error message = '…'` when it gives one)."""
+    text = str(e)
+    match = re.search(r"error message = '([^']*)'", text)
+    if match:
+        return match.group(1)
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror
+    return text.splitlines()[0] if text.strip() else type(e).__name__
 
 
 def _is_label_scale(name: str, obj) -> bool:
     return name != "time" and isinstance(obj, h5py.Dataset) and obj.is_scale
 
 
+def _is_trajectory(name: str, obj) -> bool:
+    return isinstance(obj, h5py.Dataset) and name != RECORD and not _is_label_scale(name, obj)
+
+
+def _committed(f: h5py.File) -> tuple[int, dict | None, int]:
+    """`(committed rows, record state or None, slot of that state)` of an open file; files without a commit record
+    (written before it existed, or by `append` without a layout) commit what `time` holds."""
+    if RECORD in f:
+        found = latest(f[RECORD][()])
+        if found is None:
+            return 0, {"status": "unknown: the commit record is unreadable", "seq": -1}, 1
+        slot, state = found
+        return int(state.get("committed_rows", 0)), state, slot
+    return (int(f["time"].shape[0]) if "time" in f else 0), None, 0
+
+
+def _merged_attrs(f: h5py.File) -> dict:
+    attrs = decode_attrs(f.attrs, JSON_ATTRS)
+    n, state, _ = _committed(f)
+    if state is not None:
+        attrs.update({k: v for k, v in state.items() if k != "seq"})
+        attrs["committed_rows"] = n
+    return attrs
+
+
 class TrajectoryFile:
     """An open trajectory file: append segments, update attributes. Use as a context manager.
 
-    Create with `TrajectoryFile.create(path, attrs, chunk=..., force=...)`, reopen with
-    `TrajectoryFile.open(path, chunk=...)`; `chunk` is the number of saved states per HDF5 chunk (one output
-    segment).
+    Create with `TrajectoryFile.create(path, attrs, chunk=..., layout=..., rows=...)`, reopen with
+    `TrajectoryFile.open(path, chunk=...)`.
+
+    With a `layout` (what `jaxfiber run` does) the file is crash-consistent: it is built in full under a temporary
+    name and renamed into place, every dataset holds `rows` rows from the start (contiguous, NaN until written),
+    and each `append` writes its rows, flushes and fsyncs them, then commits them in the commit record
+    (`jaxfiber.io._commit`), so a kill or a failed write at any instant leaves the rows of the last commit. Without
+    a layout, datasets are created on the first `append` and grow (chunks of `chunk` rows, compressed): for files
+    written in one go, such as fit targets.
     """
 
     def __init__(self, handle: h5py.File, chunk: int):
         self._f = handle
         self._chunk = max(int(chunk), 1)
+        self.path = os.fspath(handle.filename)
+        self._n, self._state, self._slot = _committed(handle)
 
     @classmethod
-    def create(cls, path, attrs: dict, *, chunk: int, force: bool = False) -> TrajectoryFile:
+    def create(
+        cls, path, attrs: dict, *, chunk: int, force: bool = False, layout: dict | None = None, rows: int = 0
+    ) -> TrajectoryFile:
         """New file at `path` with `attrs`; refuses to overwrite an existing file unless `force`
-        (`create_or_refuse`)."""
-        out = cls(create_or_refuse(path, force=force, resumable=True), chunk)
-        out.set_attrs(**attrs)
-        return out
+        (`check_new_output`).
+
+        Args:
+            layout: dataset path → `(row shape, dtype)` of every dataset the run appends to (`time` included); with
+                it the file is crash-consistent (see the class) and holds `rows` rows.
+            rows: the number of rows of a laid-out file (the run's saved states).
+
+        Raises:
+            WriteError: the file could not be written (e.g. the disk is full); nothing is left at `path`.
+        """
+        if layout is None:
+            out = cls(create_or_refuse(path, force=force, resumable=True), chunk)
+            out.set_attrs(**attrs)
+            return out
+        path = check_new_output(path, force=force, resumable=True)
+        folder, base = os.path.split(os.path.abspath(path))
+        partial = os.path.join(folder, f".{base}.partial-{os.getpid()}")
+        try:
+            with h5py.File(partial, "w") as f:
+                lay_out(f, attrs, layout, int(rows))
+                f.flush()
+                os.fsync(f.id.get_vfd_handle())
+            os.replace(partial, path)  # atomic: `path` is the old file or the complete new one
+        except OSError as e:
+            if os.path.exists(partial):
+                os.remove(partial)
+            raise WriteError(f"could not create {path!r}: {_cause(e)}") from None
+        return cls.open(path, chunk=chunk)
 
     @classmethod
     def open(cls, path, *, chunk: int) -> TrajectoryFile:
@@ -172,7 +174,7 @@ class TrajectoryFile:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FileNotFoundError(f"Cannot resume: output file {path!r} does not exist (run without --resume).")
-        return cls(h5py.File(path, "r+"), chunk)
+        return cls(open_h5(path, "r+", what="trajectory file"), chunk)
 
     def __enter__(self):
         return self
@@ -181,80 +183,161 @@ class TrajectoryFile:
         self.close()
 
     def close(self):
-        if self._f.id.valid:
+        """Flush and close. A laid-out file has flushed every commit already, so a failing flush here (the disk
+        that failed a write) loses nothing and is not raised."""
+        if not self._f.id.valid:
+            return
+        try:
             self._f.flush()
+        except (OSError, RuntimeError):
+            if not self.committed:
+                raise
+        finally:
             self._f.close()
 
     @property
+    def committed(self) -> bool:
+        """Whether this file has a commit record (a laid-out, crash-consistent file)."""
+        return self._state is not None
+
+    @property
+    def capacity(self) -> int | None:
+        """Rows a laid-out file can hold (None: it grows)."""
+        return int(self._f["time"].shape[0]) if self.committed and "time" in self._f else None
+
+    @property
     def attrs(self) -> dict:
-        return decode_attrs(self._f.attrs, JSON_ATTRS)
+        """The file attributes, with the state of the last commit (`status`, `wall_time`, ..., `committed_rows`)."""
+        return _merged_attrs(self._f)
+
+    def _guard(self, label: str, write):
+        """Run one write step (`checkpoint` first); any OS or HDF5 error becomes a `WriteError` naming the file."""
+        try:
+            checkpoint(self.path, label)
+            return write()
+        except WriteError:
+            raise
+        except (OSError, RuntimeError) as e:
+            raise WriteError(f"could not write {self.path!r}: {_cause(e)}") from None
 
     def set_attrs(self, **attrs):
-        """Set file attributes (dicts are stored as JSON) and flush."""
+        """Set file attributes (dicts are stored as JSON) and flush; in a file with a commit record they are
+        committed in it instead (one commit)."""
+        if self.committed:
+            self._commit(attrs)
+            return
         for k, v in attrs.items():
             self._f.attrs[k] = json.dumps(v) if isinstance(v, dict) else v
         self._f.flush()
 
+    def _commit(self, changes: dict) -> None:
+        state = {**self._state, **changes, "seq": self._state["seq"] + 1}
+        slot = 1 - self._slot
+        record = self._f[RECORD]
+        self._guard("commit", lambda: record.write_direct(encode_slot(state)[None], dest_sel=np.s_[slot : slot + 1]))
+        self._guard("commit flush", self._f.flush)
+        self._state, self._slot = state, slot
+        self._n = int(state.get("committed_rows", self._n))
+
     def finish(self, *, status: str, wall_time: float, steps: int, rejected_steps: int, rheology: dict | None):
         """The closing attributes of a run: `status`, `wall_time` (s), the step counters, `units` of every
         dataset and, with a shear flow, the rheology summary (`rotation_period`, `n_periods`, `mean_*`, ...)."""
+        attrs = {}
         if rheology is not None:
-            self.set_attrs(
-                rotation_period=rheology["period"],
-                n_periods=rheology["n_periods"],
-                **{k: rheology[k] for k in rheology if k.startswith("mean_") or k in _SUMMARY_ATTRS},
-            )
-        self.set_attrs(
+            attrs.update(rotation_period=rheology["period"], n_periods=rheology["n_periods"])
+            attrs.update({k: rheology[k] for k in rheology if k.startswith("mean_") or k in SUMMARY_ATTRS})
+        attrs.update(
             status=status,
             wall_time=wall_time,
             steps=steps,
             rejected_steps=rejected_steps,
             accepted_steps=steps - rejected_steps,
-            units={name: unit_of(name) for name in self.dataset_names()},
         )
+        if not self.committed:
+            attrs["units"] = {name: unit_of(name) for name in self.dataset_names()}
+        self.set_attrs(**attrs)
 
     def __contains__(self, name: str) -> bool:
         """Whether the file has the dataset `name` (e.g. `"angle"`, `"forces/bend"`)."""
         return name in self._f
 
     def __len__(self) -> int:
-        """Number of complete saved states."""
+        """Number of committed saved states."""
+        if self.committed:
+            return self._n
         return int(self._f["time"].shape[0]) if "time" in self._f else 0
 
     def row(self, name: str, index: int) -> np.ndarray:
+        """Committed row `index` of a dataset."""
+        if not 0 <= index < len(self):
+            raise IndexError(f"{self.path!r} has {len(self)} committed rows, not a row {index}.")
         return np.asarray(self._f[name][index])
 
     def column(self, name: str, n: int | None = None) -> np.ndarray:
-        """The first `n` rows of a dataset (default: all complete saved states)."""
-        return np.asarray(self._f[name][: len(self) if n is None else n])
+        """The first `n` rows of a dataset (default: all committed saved states)."""
+        return np.asarray(self._f[name][: len(self) if n is None else min(n, len(self))])
 
     def dataset_names(self) -> list[str]:
-        """Paths of the trajectory datasets (`time` included, the label scales left out)."""
+        """Paths of the trajectory datasets (`time` included; the label scales and the commit record left out)."""
         names = []
-        self._f.visititems(
-            lambda n, obj: names.append(n) if isinstance(obj, h5py.Dataset) and not _is_label_scale(n, obj) else None
-        )
+        self._f.visititems(lambda n, obj: names.append(n) if _is_trajectory(n, obj) else None)
         return names
 
     def truncate(self, n: int):
-        """Keep only the first `n` saved states of every dataset."""
+        """Keep only the first `n` saved states (a laid-out file commits `n` rows; the later ones are overwritten
+        by the next `append`)."""
+        if self.committed:
+            self._commit({"committed_rows": min(int(n), len(self))})
+            return
         for name in self.dataset_names():
             self._f[name].resize(min(n, self._f[name].shape[0]), axis=0)
         self._f.flush()
 
-    def append(self, arrays: dict, units: dict | None = None):
-        """Append rows (`{dataset path: (k, ...) array}`, all with the same k) to every dataset,
-        then flush.
+    def append(self, arrays: dict, units: dict | None = None, **state):
+        """Append rows (`{dataset path: (k, ...) array}`, all with the same k) to every dataset, flush, and commit
+        them together with `state` (e.g. `steps=...`, `wall_time=...`).
 
-        Datasets are created on first use, with the unit `units[name]` (default: `UNITS`) and their
-        dimension scales; `time` is written last so a crash mid-append leaves it the shortest.
+        A laid-out file takes exactly its layout's datasets, writes the rows in place, flushes and fsyncs them,
+        then commits (`committed_rows` + k and `state`, one commit record write). Otherwise datasets are created
+        on first use, with the unit `units[name]` (default: `UNITS`) and their dimension scales, and `time` is
+        written last.
+
+        Raises:
+            WriteError: a write failed (the commit before it stays). ValueError: rows of the wrong shape or count.
         """
         ks = {np.shape(a)[0] for a in arrays.values()}
         if len(ks) != 1:
             raise ValueError(f"All appended arrays need the same number of rows, got {sorted(ks)}.")
         (k,) = ks
         if k == 0:
+            if state:
+                self.set_attrs(**state)
             return
+        if not self.committed:
+            self._grow(arrays, units, k)
+            if state:
+                self.set_attrs(**state)
+            return
+        n = len(self)
+        expected = set(self.dataset_names())
+        if set(arrays) != expected:
+            raise ValueError(f"{self.path!r} is laid out for the datasets {sorted(expected)}, got {sorted(arrays)}.")
+        if n + k > self.capacity:
+            raise ValueError(f"{self.path!r} holds {self.capacity} rows; {n} are committed, {k} more do not fit.")
+        for name in sorted(arrays, key=lambda s: s == "time"):
+            a = np.asarray(arrays[name])
+            ds = self._f[name]
+            if ds.shape[1:] != a.shape[1:]:
+                raise ValueError(f"Dataset {name!r} has rows of shape {ds.shape[1:]}, got {a.shape[1:]}.")
+            self._guard(
+                f"data {name}",
+                lambda ds=ds, a=a: ds.write_direct(np.ascontiguousarray(a, ds.dtype), dest_sel=np.s_[n : n + k]),
+            )
+        self._guard("flush", self._f.flush)
+        self._guard("fsync", lambda: os.fsync(self._f.id.get_vfd_handle()))
+        self._commit({"committed_rows": n + k, **state})
+
+    def _grow(self, arrays: dict, units: dict | None, k: int) -> None:
         n = len(self)
         order = sorted(arrays, key=lambda s: s != "time")  # create `time` (the first axis' scale) first ...
         for name in order:
@@ -280,55 +363,29 @@ class TrajectoryFile:
             compression_opts=4,
             shuffle=True,
         )
-        root = name.split("/")[0]
-        unit = unit if unit is not None else UNITS.get(root)
-        if unit is not None:
-            ds.attrs["unit"] = unit
-        if name == "time":
-            ds.make_scale("time")
-        self._attach_scales(ds, DIMENSIONS.get(root, ("time",)))
-
-    def _attach_scales(self, ds, dims):
-        if ds.name == "/time":  # the scale itself
-            return
-        for axis, dim in enumerate(dims[: ds.ndim]):
-            scale = self._scale(dim, ds.shape[axis])
-            if scale is not None:
-                ds.dims[axis].attach_scale(scale)
-
-    def _scale(self, dim: str, size: int):
-        """The dimension scale `dim` (created on first use), or None if it exists with another size."""
-        if dim == "time":
-            return self._f["time"] if "time" in self._f else None
-        if dim not in self._f:
-            labels = _LABELS.get(dim)
-            if labels is None:
-                scale = self._f.create_dataset(dim, data=np.arange(size))
-            else:
-                scale = self._f.create_dataset(dim, data=np.asarray(labels, dtype=object), dtype=h5py.string_dtype())
-            scale.attrs["unit"] = _LABEL_UNITS.get(dim, "component")
-            scale.make_scale(dim)
-        scale = self._f[dim]
-        return scale if scale.shape == (size,) and scale.is_scale else None
+        dress(self._f, ds, name, unit)
 
 
 def read_output(path) -> dict:
-    """Read a trajectory file into NumPy arrays.
+    """Read a trajectory file into NumPy arrays: its committed rows only.
 
     Returns:
-        A dict mirroring the file: `"time"`, `"positions"`, ... arrays (truncated to the complete
-            saved states), `"forces"` and `"torques"` dicts of term → array, and `"attrs"` (units
-            and versions decoded from JSON). The label dimension scales (`bead`, `xyz`, ...) are left out.
+        A dict mirroring the file: `"time"`, `"positions"`, ... arrays (the committed saved states: a file cut
+            short by a kill or a failed write gives the rows of its last commit), `"forces"` and `"torques"` dicts
+            of term → array, and `"attrs"` (units and versions decoded from JSON, the run state of the last commit
+            and `committed_rows`). The label dimension scales (`bead`, `xyz`, ...) are left out.
+
+    Raises:
+        FileNotFoundError: no file at `path`. ValueError: `path` is not a readable HDF5 file.
     """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"No output file {path!r}.")
-    with h5py.File(path, "r") as f:
-        n = int(f["time"].shape[0]) if "time" in f else 0
-        out: dict = {"attrs": decode_attrs(f.attrs, JSON_ATTRS)}
+    if not os.path.exists(os.fspath(path)):
+        raise FileNotFoundError(f"No output file {os.fspath(path)!r}.")
+    with open_h5(path, what="trajectory file") as f:
+        n, _, _ = _committed(f)
+        out: dict = {"attrs": _merged_attrs(f)}
 
         def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and not _is_label_scale(name, obj):
+            if _is_trajectory(name, obj):
                 node = out
                 *groups, last = name.split("/")
                 for g in groups:
