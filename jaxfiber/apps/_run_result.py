@@ -20,14 +20,18 @@ def rheology_summary(f: TrajectoryFile, shear_rate: float) -> dict | None:
         shear_rate: $\\dot\\gamma$ (1/time).
 
     Returns:
-        None without the intrinsic series (no shear, L_xy = 0) or with fewer than two saved states; else
-            `period_summary`'s `{"period" (time), "n_periods", "mean_*" (1)}`, with a period also
-            `"effective_aspect_ratio"` and `"orbit_constant"` (1), for flexible fibers `"orbit_class"`, and
-            `"shear_rate"` (1/time).
+        None without the intrinsic series (no shear, L_xy = 0); with fewer than two saved states NaN
+            figures, `n_periods` 0 and `"n_saved"`; else `period_summary`'s `{"period" (time), "n_periods",
+            "mean_*" (1)}`, with a period also `"effective_aspect_ratio"` and `"orbit_constant"` (1), for flexible
+            fibers `"orbit_class"`, and `"shear_rate"` (1/time).
     """
     n = len(f)
-    if n < 2 or "intrinsic_viscosity" not in f:
+    if "intrinsic_viscosity" not in f:
         return None
+    if n < 2:  # a shear run that stopped before its second saved state: no series yet
+        nan = float("nan")
+        means = {f"mean_{k}": nan for k in ("intrinsic_viscosity", "n1", "n2")}
+        return {"period": nan, "n_periods": 0, **means, "shear_rate": shear_rate, "n_saved": n}
     ts = f.column("time", n)
     series = {k: f.column(k, n) for k in ("intrinsic_viscosity", "n1", "n2")}
     out = period_summary(ts, f.column("angle", n), series)
@@ -56,6 +60,11 @@ def format_rheology(r: dict | None) -> str:
     """Summary lines for a run's rheology (`RunResult.rheology`)."""
     if r is None:
         return "  rheology: none (no simple-shear component, L_xy = 0)"
+    if "n_saved" in r:
+        return (
+            f"  rheology: none yet (simple shear, but the run saved {r['n_saved']} state(s) and a period needs the "
+            "series of at least two)"
+        )
     if r["n_periods"] < 1:
         orbit = f"; orbit class so far {r['orbit_class']}" if "orbit_class" in r else ""
         return (

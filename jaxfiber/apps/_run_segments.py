@@ -122,8 +122,8 @@ def progress_detail(t: float, duration: float) -> str:
 class SegmentLoop:
     """Integrates the segments of `plan` from `start` and appends each to `f`.
 
-    Its counters (`steps`, `rejected_steps` over all runs of the file; `done`, segments integrated here) stay
-    readable when the loop stops on an exception.
+    Its counters (`steps`, `rejected_steps` over all runs of the file, of the committed segments; `done`, segments
+    integrated here) stay readable when the loop stops on an exception.
     """
 
     def __init__(self, problem, f: TrajectoryFile, plan: SegmentPlan, start: Start, bar: Progress, wall_time=None):
@@ -153,22 +153,26 @@ class SegmentLoop:
         try:
             sol = simulate(self.model, self.y, ts, **self.kwargs)
             ok, message = result_message(sol)
-            self.steps += int(sol.num_steps)
-            self.rejected_steps += int(sol.num_rejected_steps)
+            # the counters include a segment once its rows are committed (an interrupted one is done again)
+            steps = self.steps + int(sol.num_steps)
+            rejected = self.rejected_steps + int(sol.num_rejected_steps)
             k = n_new if ok else min(last_finite_index(sol), n_new)
             host = jax.tree.map(np.asarray, sol.ys)  # one transfer per segment
             first = 0 if j == 0 else 1  # the start of a later segment is already in the file
             if k >= first:
-                self._append(host, ts, first, k)
+                self._append(host, ts, first, k, steps, rejected)
+            self.steps, self.rejected_steps = steps, rejected
             if ok:
                 self.y = _row(host, n_new)
         except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
             return False, error_message(e)
         return ok, message
 
-    def _append(self, host, ts, first: int, k: int) -> None:
+    def _append(self, host, ts, first: int, k: int, steps: int, rejected: int) -> None:
         f = self.f
         previous = f.row("angle", len(f) - 1) if len(f) and "angle" in f else None
         rows = segment_rows(self.model, host, ts, first, k, previous)
-        # the rows and the counters of this segment are committed together (units: `jaxfiber.io.UNITS`)
-        f.append(rows, steps=self.steps, rejected_steps=self.rejected_steps, wall_time=self.wall_time())
+        # the rows and the counters up to this segment are committed together (units: `jaxfiber.io.UNITS`)
+        f.append(
+            rows, steps=steps, rejected_steps=rejected, accepted_steps=steps - rejected, wall_time=self.wall_time()
+        )

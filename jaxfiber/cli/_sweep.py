@@ -9,31 +9,103 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 
 import numpy as np
 
 from ._codes import EXIT_FAILED_RUN, EXIT_OK
 
-_RANGE = re.compile(r"(linspace|geomspace)\(\s*([^,]+),\s*([^,]+),\s*(\d+)\s*\)")
+_RANGE = re.compile(r"(linspace|geomspace)\(([^,()]*),([^,()]*),([^,()]*)\)")
+_VALID = (
+    "values are numbers, true/false, names, vectors [x,y,z] or ranges linspace(a,b,n) / geomspace(a,b,n) "
+    "(n >= 1 values from a to b; geomspace: a, b of one sign, not 0), separated by commas"
+)
 
 
-def parse_vary(text: str) -> tuple[str, list]:
+class ValueRange(Sequence):
+    """The values of `linspace(a,b,n)` or `geomspace(a,b,n)`, made only when first read: a sweep refuses a range
+    too large for the machine (`jaxfiber.apps.sweep`'s memory guard) from its length alone."""
+
+    def __init__(self, kind: str, a: float, b: float, n: int):
+        self.kind, self.a, self.b, self.n = kind, a, b, n
+        self._values = None
+
+    def values(self) -> np.ndarray:
+        if self._values is None:
+            self._values = getattr(np, self.kind)(self.a, self.b, self.n)
+        return self._values
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i):
+        return self.values()[i]
+
+    def __iter__(self):
+        return iter(self.values().tolist())
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self.values(), dtype=dtype)
+
+    def __repr__(self) -> str:
+        return f"{self.kind}({self.a:g}, {self.b:g}, {self.n})"
+
+
+def _split_top(text: str) -> list[str]:
+    """`text` split at the commas outside parentheses and brackets."""
+    items, depth, start = [], 0, 0
+    for i, c in enumerate(text):
+        depth += c in "([" and 1 or c in ")]" and -1 or 0
+        if c == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item.strip() for item in items]
+
+
+def _range(key: str, item: str) -> ValueRange:
+    match = _RANGE.fullmatch(item.replace(" ", ""))
+    if not match:
+        raise ValueError(f"--vary {key}: {item!r} is not a value; {_VALID}.")
+    kind, *numbers = match.groups()
+    try:
+        a, b, n = (float(v) for v in numbers)
+    except ValueError:
+        raise ValueError(f"--vary {key}: {item!r} needs numbers a, b, n; {_VALID}.") from None
+    if not (np.isfinite(a) and np.isfinite(b)) or n != int(n) or n < 1:
+        raise ValueError(f"--vary {key}: {item!r}: a and b must be finite and n a whole number >= 1; {_VALID}.")
+    if kind == "geomspace" and (a == 0 or b == 0 or (a < 0) != (b < 0)):
+        raise ValueError(f"--vary {key}: {item!r}: geomspace needs a and b of one sign, not 0; {_VALID}.")
+    return ValueRange(kind, a, b, int(n))
+
+
+def parse_vary(text: str) -> tuple[str, Sequence]:
     """`KEY=V1,V2,...` → `(key, values)`. Values: numbers, true/false, strings; vectors as `[1,0,0],[0,1,0]`;
-    ranges `linspace(a,b,n)` and `geomspace(a,b,n)` (n values from a to b, in the key's unit)."""
+    ranges `linspace(a,b,n)` and `geomspace(a,b,n)` (n values from a to b, in the key's unit; a range alone is a
+    `ValueRange`, computed when read). A bad value names the key and what is valid."""
     if "=" not in text:
         raise ValueError(f"--vary takes KEY=V1,V2,..., got {text!r}.")
     key, _, rhs = text.partition("=")
     key, rhs = key.strip(), rhs.strip()
     if not rhs:
-        raise ValueError(f"--vary {key}: no values.")
-    match = _RANGE.fullmatch(rhs)
-    if match:
-        fn, a, b, n = match.groups()
-        return key, list(getattr(np, fn)(float(a), float(b), int(n)))
-    try:
-        values = json.loads(f"[{rhs}]")
-    except json.JSONDecodeError:
-        values = [v.strip() for v in rhs.split(",")]
+        raise ValueError(f"--vary {key}: no values; {_VALID}.")
+    if "(" not in rhs and ")" not in rhs:
+        try:
+            return key, json.loads(f"[{rhs}]")
+        except json.JSONDecodeError:
+            return key, [v.strip() for v in rhs.split(",")]
+    items = _split_top(rhs)
+    if len(items) == 1:
+        return key, _range(key, items[0])
+    values: list = []
+    for item in items:
+        if "(" in item or ")" in item:
+            values.extend(_range(key, item))
+        else:
+            try:
+                values.append(json.loads(item))
+            except json.JSONDecodeError:
+                values.append(item)
     return key, values
 
 

@@ -4,8 +4,10 @@ The writer calls `checkpoint(path, label)` between the steps of every write (eac
 to the operating system, the fsync, the commit record, its flush). Without the environment variables below it does
 nothing but count. The crash and fault tests set them in the process they run:
 
-* `JAXFIBER_TEST_FAULT="<action>@<n>"`: at the n-th checkpoint of the process (from 1), `kill` (SIGKILL itself),
-  `enospc` or `eio` (raise `OSError` with that errno, as a full disk or a failing device would);
+* `JAXFIBER_TEST_FAULT="<action>@<n>"` or `"<action>@<label>#<k>"`: at the n-th checkpoint of the process (from 1),
+  or at the k-th checkpoint with that label (e.g. `kill@data positions#4`: in the 4th segment's write of
+  `positions`), `kill` (SIGKILL itself), `enospc` or `eio` (raise `OSError` with that errno, as a full disk or a
+  failing device would);
 * `JAXFIBER_TEST_WRITE_DELAY=<seconds>`: sleep that long at every checkpoint (a slow disk, so that a kill sent
   from outside at a random instant lands inside a write);
 * `JAXFIBER_TEST_TRACE=<file>`: append `"<n> <label>"` to that file at every checkpoint, before acting, so a test
@@ -21,16 +23,19 @@ import time
 
 _ERRNOS = {"enospc": errno.ENOSPC, "eio": errno.EIO}
 _count = [0]
+_labels: dict[str, int] = {}
 
 
 def reset() -> None:
     """Start counting checkpoints from zero again (in-process tests)."""
     _count[0] = 0
+    _labels.clear()
 
 
 def checkpoint(path: str, label: str) -> None:
     """One step of a write of `path` is about to happen (`label`, e.g. `"data positions"`, `"commit"`)."""
     _count[0] += 1
+    _labels[label] = _labels.get(label, 0) + 1
     env = os.environ
     if "JAXFIBER_TEST_TRACE" in env:
         fd = os.open(env["JAXFIBER_TEST_TRACE"], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
@@ -41,7 +46,8 @@ def checkpoint(path: str, label: str) -> None:
     if "JAXFIBER_TEST_WRITE_DELAY" in env:
         time.sleep(float(env["JAXFIBER_TEST_WRITE_DELAY"]))
     action, _, at = env.get("JAXFIBER_TEST_FAULT", "").partition("@")
-    if not action or int(at) != _count[0]:
+    where, _, k = at.partition("#")
+    if not action or (at != str(_count[0]) and (where != label or k != str(_labels[label]))):
         return
     if action == "kill":
         os.kill(os.getpid(), signal.SIGKILL)

@@ -53,6 +53,7 @@ import re
 
 import h5py
 import numpy as np
+from h5py import h5f, h5p
 
 from ._commit import RECORD, encode_slot, latest
 from ._common import check_new_output, create_or_refuse, decode_attrs, open_h5
@@ -114,6 +115,30 @@ def _merged_attrs(f: h5py.File) -> dict:
     return attrs
 
 
+def _laid_out_image(attrs: dict, layout: dict, rows: int) -> bytes:
+    """The bytes of a laid-out trajectory file (`_layout.lay_out`), built in memory: writing them is then a plain
+    write whose failure (a full disk, a size limit) is an ordinary `OSError`, never an HDF5 error half-way."""
+    with h5py.File(f"jaxfiber-layout-{os.getpid()}.h5", "w", driver="core", backing_store=False) as f:
+        lay_out(f, attrs, layout, rows)
+        f.flush()
+        return f.id.get_file_image()
+
+
+def _remove_stale_partials(folder: str, base: str) -> None:
+    """Remove what killed runs left of laying out `base` (`.base.partial-<pid>`, that process gone)."""
+    prefix = f".{base}.partial-"
+    for name in os.listdir(folder):
+        pid = name[len(prefix) :]
+        if not (name.startswith(prefix) and pid.isdigit()):
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            os.remove(os.path.join(folder, name))
+        except OSError:
+            pass
+
+
 class TrajectoryFile:
     """An open trajectory file: append segments, update attributes. Use as a context manager.
 
@@ -155,12 +180,19 @@ class TrajectoryFile:
             return out
         path = check_new_output(path, force=force, resumable=True)
         folder, base = os.path.split(os.path.abspath(path))
+        _remove_stale_partials(folder, base)
         partial = os.path.join(folder, f".{base}.partial-{os.getpid()}")
         try:
-            with h5py.File(partial, "w") as f:
-                lay_out(f, attrs, layout, int(rows))
-                f.flush()
-                os.fsync(f.id.get_vfd_handle())
+            image = _laid_out_image(attrs, layout, int(rows))
+            fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            try:
+                with memoryview(image) as view:
+                    written = 0
+                    while written < len(view):
+                        written += os.write(fd, view[written:])
+                os.fsync(fd)
+            finally:
+                os.close(fd)
             os.replace(partial, path)  # atomic: `path` is the old file or the complete new one
         except OSError as e:
             if os.path.exists(partial):
@@ -174,7 +206,14 @@ class TrajectoryFile:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FileNotFoundError(f"Cannot resume: output file {path!r} does not exist (run without --resume).")
-        return cls(open_h5(path, "r+", what="trajectory file"), chunk)
+        handle = open_h5(path, "r+", what="trajectory file")
+        if RECORD not in handle:
+            return cls(handle, chunk)
+        handle.close()  # a laid-out file: reopen without HDF5's sieve buffer, so every write reaches the OS at once
+        fapl = h5p.create(h5p.FILE_ACCESS)
+        fapl.set_sieve_buf_size(0)
+        fapl.set_fclose_degree(h5f.CLOSE_STRONG)
+        return cls(h5py.File(h5f.open(os.fsencode(path), h5f.ACC_RDWR, fapl=fapl)), chunk)
 
     def __enter__(self):
         return self

@@ -253,7 +253,12 @@ def load_scene(path) -> Scene:
             + nearest(str(path), BUNDLED_SCENES)
         )
     else:
-        text, source = p.read_text(encoding="utf-8"), str(p)
+        try:
+            text, source = p.read_text(encoding="utf-8"), str(p)
+        except UnicodeDecodeError as e:
+            raise ValueError(
+                f"{p}: not a text scene file (byte {e.start} is not UTF-8); a scene is a TOML text file."
+            ) from None
     try:
         return scene_from_toml(text, source=source)
     except ValueError as e:
