@@ -13,6 +13,7 @@ import time
 from ..io import WriteError
 from ..scene import Scene, build
 from ._progress import Progress
+from ._run_guard import check_run_memory
 from ._run_plan import SegmentPlan, open_output
 from ._run_result import RunResult as RunResult, format_rheology as format_rheology, safe_rheology_summary
 from ._run_segments import SegmentLoop, progress_detail, row_layout, shear_rate, status_after
@@ -34,6 +35,7 @@ def run_scene(
     force: bool = False,
     progress: bool = True,
     max_segments: int | None = None,
+    check_memory: bool = True,
 ) -> RunResult:
     """Simulate a scene and write its trajectory and diagnostics to HDF5, one output segment at a
     time.
@@ -48,6 +50,9 @@ def run_scene(
             print a summary on stdout.
         max_segments: stop after this many segments (status `"incomplete"`, resumable), e.g. for job
             time limits.
+        check_memory: refuse, before building anything, a run whose estimated memory exceeds what the machine
+            has available (`MemoryError` with the estimate and the way out); False overrides (CLI
+            `--ignore-memory-limit`).
 
     Returns:
         `RunResult`. A solver failure does not raise: the run stops, the states up to the failure
@@ -59,10 +64,13 @@ def run_scene(
         jaxfiber.io.WriteError: the file could not be written (disk full, I/O error); the message names the file
             and the cause, and the file keeps every segment committed before (resumable once fixed).
         ValueError: `resume` with a different scene, a failed run, or both `resume` and `force`.
+        MemoryError: the estimated memory exceeds the machine's (with `check_memory`).
     """
     path = _output_path(scene, output, resume, force)
     scene = scene.with_value("output.path", path)
     started = time.perf_counter()
+    if check_memory:
+        check_run_memory(scene)
     problem = build(scene)
     plan = SegmentPlan(problem.save_times, scene["time.segment_saves"])
     layout = lambda: row_layout(problem.model, problem.y0, plan)

@@ -35,8 +35,11 @@ from ..io import check_new_output
 from ..scene import Scene, build, scene_from_dict
 from ._batch import BatchRun, chunk_length, resolve_devices, run_chunk, run_problems
 from ._progress import Progress
+from ._run_guard import check_sweep_memory
 from ._sweep_members import grid_values, sweep_members
 from ._sweep_result import SweepResult
+
+_OVERRIDE = "--ignore-memory-limit (check_memory=False)"
 
 
 def sweep(
@@ -50,6 +53,7 @@ def sweep(
     force: bool = False,
     cluster=None,
     progress: bool = True,
+    check_memory: bool = True,
 ) -> SweepResult:
     """Run the members of a parameter sweep as one compiled, vmapped program (chunked, optionally sharded).
 
@@ -65,6 +69,8 @@ def sweep(
             unless `force`.
         cluster: a `dask.distributed.Client`: send the chunks to its workers (see `sweep_dask`).
         progress: a progress bar on stderr and the summary on stdout.
+        check_memory: refuse, before any member is made, a sweep whose estimated memory (all members kept, one
+            chunk solved) exceeds what the machine has available; False overrides (CLI `--ignore-memory-limit`).
 
     Returns:
         `SweepResult`. Failed members do not raise: their `status` says why.
@@ -72,7 +78,10 @@ def sweep(
     Raises:
         ValueError: an unknown key, a member scene that is invalid (the member is named), or a key that changes
             the compiled program (named). FileExistsError: `output` exists and `force` is not set.
+            MemoryError: the estimate exceeds the machine's memory (with `check_memory`).
     """
+    if check_memory and isinstance(scene, Scene) and isinstance(vary, Mapping):
+        check_sweep_memory(scene, vary, zip=zip, chunk_size=chunk_size, flag=_OVERRIDE)
     if cluster is not None:
         return sweep_dask(
             scene,

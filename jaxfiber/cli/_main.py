@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # a handler that can say how to continue catches it itself
         print(f"jaxfiber: {args.command} interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, MemoryError) as e:  # MemoryError: a guard's refusal, with the way out
         print(f"jaxfiber: error: {e}", file=sys.stderr)
         return EXIT_ERROR
 

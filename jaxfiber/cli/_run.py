@@ -22,6 +22,11 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in the output file")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument(
+        "--ignore-memory-limit",
+        action="store_true",
+        help="run even when the estimated memory exceeds what the machine has available",
+    )
 
 
 def resume_command(scene: str | None, output: str) -> str:
@@ -47,7 +52,14 @@ def handle(args) -> int:
     output = args.output or scene["output.path"]
     previous = signal.signal(signal.SIGTERM, _raise_terminated)  # SIGTERM (a job scheduler, kill) as Ctrl-C
     try:
-        result = run_scene(scene, output, resume=args.resume, force=args.force, progress=not args.quiet)
+        result = run_scene(
+            scene,
+            output,
+            resume=args.resume,
+            force=args.force,
+            progress=not args.quiet,
+            check_memory=not args.ignore_memory_limit,
+        )
     except KeyboardInterrupt as e:
         what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
         hint = f"; continue with `{resume_command(args.scene, output)}`" if os.path.exists(output) else ""

@@ -152,6 +152,11 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", default="sweep.h5", metavar="SWEEP.h5", help="HDF5 output (default: sweep.h5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument(
+        "--ignore-memory-limit",
+        action="store_true",
+        help="run even when the estimated memory (members x chunk) exceeds what the machine has available",
+    )
 
 
 def handle(args) -> int:
@@ -167,5 +172,6 @@ def handle(args) -> int:
         output=args.output,
         force=args.force,
         progress=not args.quiet,
+        check_memory=not args.ignore_memory_limit,
     )
     return EXIT_OK if bool(result.ok.all()) else EXIT_FAILED_RUN
