@@ -16,3 +16,10 @@ from ._external import (
     body_force_energy as body_force_energy,
     excluded_volume_energy as excluded_volume_energy,
 )
+from ._loads import (
+    BeadLoads as BeadLoads,
+    SineProfile as SineProfile,
+    StepProfile as StepProfile,
+    bead_loads as bead_loads,
+    load_energy as load_energy,
+)
