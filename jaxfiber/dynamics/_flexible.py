@@ -1,12 +1,14 @@
 r"""The flexible PSM bead chain as a vector field: an immutable tree of physics terms.
 
 **Flexible fiber.** State: bead centres $x_i$ (N, 3) and orientations $q_i$ (N, 4), unit quaternions mapping
-body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`) give bead forces
+body to lab frame. Energy terms (`Stretch`, `Bend`, `Twist`, `ExcludedVolume`, `BodyForce`; loads on chosen beads,
+`BeadLoads`) give bead forces
 $F_i = -\partial U/\partial x_i$ and torques $T_i = -\partial U/\partial \phi_i$ (derivative along an infinitesimal
 lab-frame rotation $\phi_i$ of bead $i$), always by `jax.grad`.
 
 The bonds follow the beads' rotation through the exact non-slip constraint (`jaxfiber.forces.NonSlip`), enforced
-with Lagrange multipliers in the mobility solve. Which effects exist is the structure of the tree: an absent term is
+with Lagrange multipliers in the mobility solve; held ends (`jaxfiber.forces.EndConstraints`) add their rows to the
+same solve. Which effects exist is the structure of the tree: an absent term is
 absent from the compiled program.
 """
 
@@ -18,9 +20,9 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
-from ..energy import AbstractEnergy
+from ..energy import AbstractEnergy, BeadLoads
 from ..flow import LinearFlow, quiescent
-from ..forces import NonSlip, generalized_forces
+from ..forces import EndConstraints, NonSlip, generalized_forces
 from ..geometry import FiberState, multiply, normalize
 from ..hydro import AbstractHydrodynamics, spd_solve
 
@@ -51,6 +53,8 @@ class FlexibleFiber(eqx.Module):
         bead_radius: $a$, length. viscosity: $\\eta$, force·time/length².
         flow: imposed `LinearFlow`, or `None` for quiescent fluid.
         non_slip: `NonSlip` constraint, or `None` (beads then turn freely).
+        loads: `BeadLoads` on chosen beads (term `"loads"`), or `None`.
+        ends: `EndConstraints` holding one or both ends (term `"ends"`, the reactions), or `None` (free ends).
     """
 
     energies: tuple[AbstractEnergy, ...]
@@ -59,22 +63,26 @@ class FlexibleFiber(eqx.Module):
     viscosity: Array = eqx.field(converter=jnp.asarray)
     flow: LinearFlow | None = None
     non_slip: NonSlip | None = None
+    loads: BeadLoads | None = None
+    ends: EndConstraints | None = None
 
     def __check_init__(self):
         names = [e.name for e in self.energies]
         if len(set(names)) != len(names):
             raise ValueError(f"Each energy term may appear once, got {names}.")
 
-    def energy(self, state: FiberState):
-        """Total energy (force·length)."""
+    def energy(self, state: FiberState, t=None):
+        """Total energy (force·length): the energy terms and the potential of the load forces at time `t`."""
         x, q = state.positions, normalize(state.orientations)
-        return sum((e(x, q) for e in self.energies), start=jnp.zeros((), x.dtype))
+        total = sum((e(x, q) for e in self.energies), start=jnp.zeros((), x.dtype))
+        return total if self.loads is None else total + self.loads.energy(x, t)
 
     def _flow(self, dtype):
         return self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
 
-    def dynamics(self, state: FiberState) -> BeadDynamics:
-        """Forces by term, constraint forces and the resulting bead motion at `state`."""
+    def dynamics(self, state: FiberState, t=None) -> BeadDynamics:
+        """Forces by term, constraint forces and the resulting bead motion at `state` (time `t`, needed only by a
+        time-dependent load)."""
         x, q = state.positions, normalize(state.orientations)
         n = x.shape[0]
         dtype = x.dtype
@@ -83,6 +91,9 @@ class FlexibleFiber(eqx.Module):
         forces, torques = {}, {}
         for term in self.energies:
             forces[term.name], torques[term.name] = generalized_forces(term, x, q)
+        if self.loads is not None:
+            forces["loads"] = -jax.grad(self.loads.energy)(x, t)
+            torques["loads"] = self.loads.bead_torques(x, t)
         f_total = sum(forces.values(), start=jnp.zeros_like(x))
         t_total = sum(torques.values(), start=jnp.zeros_like(x))
         f = jnp.concatenate([f_total.reshape(-1), t_total.reshape(-1)])
@@ -91,16 +102,21 @@ class FlexibleFiber(eqx.Module):
         u = response.velocities(f)
         if self.flow is not None:
             u = u + jnp.concatenate([flow.velocity(x).reshape(-1), jnp.tile(flow.angular_velocity, n)])
-        if self.non_slip is not None:
-            g, jac = self.non_slip.residual_and_jacobian(x, q)
+        rows = self._constraint_rows(x, q)
+        if rows:
+            g = jnp.concatenate([r[1] for r in rows])
+            jac = jnp.concatenate([r[2] for r in rows])
+            rate = jnp.concatenate([jnp.full(r[1].shape, r[3].astype(dtype)) for r in rows])
             a_mat = jac @ response.m_eff @ jac.T
-            rate = self.non_slip.relaxation_rate.astype(dtype)
-            lam = -spd_solve(a_mat, jac @ u + rate * g, "Non-slip constraint matrix", check=False)
+            lam = -spd_solve(a_mat, jac @ u + rate * g, "Constraint matrix", check=False)
+            start = 0
+            for name, g_c, jac_c, _ in rows:  # each constraint's share of J^T λ, reported by name
+                fc = jac_c.T @ lam[start : start + g_c.shape[0]]
+                start += g_c.shape[0]
+                forces[name], torques[name] = fc[: 3 * n].reshape(n, 3), fc[3 * n :].reshape(n, 3)
             fc = jac.T @ lam
             u = u + response.m_eff @ fc
             f = f + fc
-            forces["non_slip"] = fc[: 3 * n].reshape(n, 3)
-            torques["non_slip"] = fc[3 * n :].reshape(n, 3)
         einstein = self.hydrodynamics.bead_stresslets_without_unknowns(flow, n, a, eta, dtype)
         stresslets = response.stresslets(f, n, einstein)
         return BeadDynamics(
@@ -112,6 +128,12 @@ class FlexibleFiber(eqx.Module):
             hydrodynamic_torques=-f[3 * n :].reshape(n, 3),
             stresslets=stresslets,
         )
+
+    def _constraint_rows(self, x, q):
+        """`[(name, g, J, relaxation rate)]` of the constraints present (non-slip, then held ends), all solved
+        together by one set of Lagrange multipliers."""
+        present = (("non_slip", self.non_slip), ("ends", self.ends))
+        return [(name, *c.residual_and_jacobian(x, q), c.relaxation_rate) for name, c in present if c is not None]
 
     def elastic_forces(self, state: FiberState):
         """Generalized forces of all energy terms `(6N,)`: bead forces then torques (force, force·length)."""
@@ -160,14 +182,15 @@ class FlexibleFiber(eqx.Module):
         rates = m_p @ grad_f  # (6N, 7N): bead velocities and angular velocities
         return jnp.concatenate([rates[: 3 * n], b_rot @ rates[3 * n :]], axis=0)
 
-    def diagnostics(self, state: FiberState) -> dict:
+    def diagnostics(self, state: FiberState, t=None) -> dict:
         """What a saved state records: `{dataset name: array}` (names as in the trajectory file).
 
         `positions`, `orientations`, `velocities`, `angular_velocities`, `hydrodynamic_forces`,
         `hydrodynamic_torques` `(N, 3)`/`(N, 4)`, `stresslets` `(N, 3, 3)` (force·length), and `forces/<term>`,
-        `torques/<term>` for every energy term and the non-slip constraint (force, force·length).
+        `torques/<term>` for every energy term, the loads and the constraints (`non_slip`, `ends`: the reaction on
+        the held end beads) (force, force·length). `t` (time) is needed only by a time-dependent load.
         """
-        d = self.dynamics(state)
+        d = self.dynamics(state, t)
         out = {
             "positions": state.positions,
             "orientations": state.orientations,
@@ -183,7 +206,7 @@ class FlexibleFiber(eqx.Module):
 
     def vector_field(self, t, state: FiberState) -> FiberState:
         """$d(x, q)/dt$: bead velocities and $\\dot q = \\tfrac12(0,\\omega)\\otimes q$."""
-        d = self.dynamics(state)
+        d = self.dynamics(state, t)
         omega = jnp.concatenate([jnp.zeros_like(d.angular_velocities[:, :1]), d.angular_velocities], -1)
         return FiberState(d.velocities, 0.5 * multiply(omega, state.orientations))
 

@@ -8,7 +8,9 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
+from ..energy import BeadLoads
 from ..flow import LinearFlow, quiescent
+from ..forces import RigidTether
 from ..geometry import RigidState, multiply, normalize, rotate, to_matrix
 from ..hydro import AbstractHydrodynamics, BodyFrameResponse, RigidBodyResult, body_frame_response
 
@@ -30,6 +32,9 @@ class RigidFiber(eqx.Module):
         body_response: the precomputed `BodyFrameResponse` of `body_positions` at `bead_radius` (per unit
             viscosity, so `viscosity` may change freely), or `None` for the direct path. It must be recomputed
             (`with_body_response`) when `body_positions`, `bead_radius` or `hydrodynamics` change.
+        loads: `BeadLoads` on chosen beads (lab frame; their total force and torque about the bead mean move the
+            body), or `None`.
+        tether: `RigidTether`, a body point held fixed (the body turns about it), or `None`.
     """
 
     body_positions: Float[Array, "n 3"]
@@ -39,6 +44,8 @@ class RigidFiber(eqx.Module):
     flow: LinearFlow | None = None
     body_force: Array | None = None
     body_response: BodyFrameResponse | None = None
+    loads: BeadLoads | None = None
+    tether: RigidTether | None = None
 
     def with_body_response(self) -> RigidFiber:
         """The same model with its body-frame response (re)computed from its current beads and radius."""
@@ -49,43 +56,79 @@ class RigidFiber(eqx.Module):
         """Lab bead positions `(N, 3)` (length): $x_c + R(q) b_i$."""
         return state.center + rotate(normalize(state.orientation), self.body_positions)
 
-    def _load(self, dtype):
-        """Total external force `(3,)` and torque about the bead mean `(3,)` (zero: a uniform force per bead)."""
-        n = self.body_positions.shape[0]
-        if self.body_force is None:
-            return jnp.zeros(3, dtype), jnp.zeros(3, dtype)
-        return n * self.body_force.astype(dtype), jnp.zeros(3, dtype)
+    def _bead_loads(self, x, t):
+        """Forces and torques `(N, 3)` of the loads on each bead at lab positions `x` (force, force·length)."""
+        forces = -jax.grad(self.loads.energy)(x, t)
+        return forces, self.loads.bead_torques(x, t)
 
-    def response(self, state: RigidState) -> RigidBodyResult:
-        """Rigid motion, particle stresslet and bead loads at `state` (body-frame path when precomputed)."""
-        if self.body_response is None:
-            return self.direct_response(state)
-        dtype = state.center.dtype
-        flow = self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
-        rotation = to_matrix(state.orientation)
-        center = jnp.mean(self.bead_positions(state), axis=0)
-        force, torque = self._load(dtype)
-        return self.body_response.lab_result(rotation, center, flow, self.viscosity, force, torque)
+    def _load(self, x, t):
+        """Total external force `(3,)` and torque about the bead mean `(3,)` at lab bead positions `x`: the body
+        force (a uniform force per bead: no torque) and the loads on chosen beads."""
+        dtype = x.dtype
+        force, torque = jnp.zeros(3, dtype), jnp.zeros(3, dtype)
+        if self.body_force is not None:
+            force = force + x.shape[0] * self.body_force.astype(dtype)
+        if self.loads is not None:
+            f, tq = self._bead_loads(x, t)
+            arm = x - jnp.mean(x, axis=0)
+            force = force + jnp.sum(f, axis=0)
+            torque = torque + jnp.sum(jnp.cross(arm, f) + tq, axis=0)
+        return force, torque
 
-    def direct_response(self, state: RigidState) -> RigidBodyResult:
-        """`response` by a mobility assembly and solve at the lab bead positions (the reference path)."""
+    def _free_response(self, state: RigidState, force, torque, direct: bool) -> RigidBodyResult:
+        """The rigid-body response to a total force and torque about the bead mean (body-frame or direct path)."""
         x = self.bead_positions(state)
         dtype = x.dtype
         flow = self.flow.astype(dtype) if self.flow is not None else quiescent(dtype)
-        force, torque = self._load(dtype)
-        a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
-        return self.hydrodynamics.rigid_body(x, flow, a, eta, force, torque, check=False)
+        if direct or self.body_response is None:
+            a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
+            return self.hydrodynamics.rigid_body(x, flow, a, eta, force, torque, check=False)
+        rotation = to_matrix(state.orientation)
+        return self.body_response.lab_result(rotation, jnp.mean(x, axis=0), flow, self.viscosity, force, torque)
 
-    def diagnostics(self, state: RigidState) -> dict:
+    def _solve(self, state: RigidState, t, direct: bool):
+        r"""`(RigidBodyResult, pivot reaction (3,) or None)`. With a tether the reaction $F_c$ (force) at the pivot
+        $x_p = x_c + r$ solves $U + \Omega\times r = -\kappa(x_p - p)$; the pivot velocity is affine in $F_c$ (force
+        $F_c$, torque $r\times F_c$ added to the load), so one forward-mode Jacobian (3×3) and a solve give it."""
+        x = self.bead_positions(state)
+        force, torque = self._load(x, t)
+        if self.tether is None:
+            return self._free_response(state, force, torque, direct), None
+        dtype = x.dtype
+        arm = x[self.tether.bead] - jnp.mean(x, axis=0)  # pivot (a bead centre) from the bead mean
+
+        def pivot_velocity(fc):
+            r = self._free_response(state, force + fc, torque + jnp.cross(arm, fc), direct)
+            return r.velocity + jnp.cross(r.angular_velocity, arm)
+
+        zero = jnp.zeros(3, dtype)
+        v0 = pivot_velocity(zero)
+        mobility = jax.jacfwd(pivot_velocity)(zero)
+        g = x[self.tether.bead] - self.tether.point.astype(dtype)
+        fc = jnp.linalg.solve(mobility, -self.tether.relaxation_rate.astype(dtype) * g - v0)
+        return self._free_response(state, force + fc, torque + jnp.cross(arm, fc), direct), fc
+
+    def response(self, state: RigidState, t=None) -> RigidBodyResult:
+        """Rigid motion, particle stresslet and bead loads at `state` (body-frame path when precomputed); `t` (time)
+        is needed only by a time-dependent load."""
+        return self._solve(state, t, direct=False)[0]
+
+    def direct_response(self, state: RigidState, t=None) -> RigidBodyResult:
+        """`response` by a mobility assembly and solve at the lab bead positions (the reference path)."""
+        return self._solve(state, t, direct=True)[0]
+
+    def diagnostics(self, state: RigidState, t=None) -> dict:
         """What a saved state records: `{dataset name: array}` (names as in the trajectory file).
 
         The body's `center` (3,) and `orientation` (4,), its `velocity`, `angular_velocity` and particle
         `stresslet` (3, 3) (force·length); per bead `positions`, `orientations` (every bead carries the body's),
         `hydrodynamic_forces`, `hydrodynamic_torques` and `stresslets`; with a body force, `forces/body_force`
-        (force) and `torques/body_force` (zero).
+        (force) and `torques/body_force` (zero); with loads, `forces/loads`, `torques/loads`; with a tether,
+        `forces/ends` (the pivot's reaction on its bead, force) and `torques/ends` (zero). `t` (time) is needed only
+        by a time-dependent load.
         """
         x = self.bead_positions(state)
-        r = self.response(state)
+        r, reaction = self._solve(state, t, direct=False)
         out = {
             "center": state.center,
             "orientation": state.orientation,
@@ -101,6 +144,11 @@ class RigidFiber(eqx.Module):
         if self.body_force is not None:
             out["forces/body_force"] = jnp.broadcast_to(self.body_force.astype(x.dtype), x.shape)
             out["torques/body_force"] = jnp.zeros_like(x)
+        if self.loads is not None:
+            out["forces/loads"], out["torques/loads"] = self._bead_loads(x, t)
+        if self.tether is not None:
+            out["forces/ends"] = jnp.zeros_like(x).at[self.tether.bead].set(reaction)
+            out["torques/ends"] = jnp.zeros_like(x)
         return out
 
     def stiff_jacobian(self, t, state: RigidState):
@@ -114,7 +162,7 @@ class RigidFiber(eqx.Module):
 
     def vector_field(self, t, state: RigidState) -> RigidState:
         """$d(x_c, q)/dt = (U, \\tfrac12(0, \\Omega)\\otimes q)$."""
-        r = self.response(state)
+        r = self.response(state, t)
         omega = jnp.concatenate([jnp.zeros_like(r.angular_velocity[:1]), r.angular_velocity])
         return RigidState(r.velocity, 0.5 * multiply(omega, state.orientation))
 
