@@ -100,15 +100,44 @@ def stiffnesses(values: Mapping) -> tuple:
     )
 
 
+def make_loads(values: Mapping, dtype):
+    """The `BeadLoads` of the `loads` keys with their time profile, or `None` without loads (absent from the
+    program)."""
+    from ..energy import SineProfile, StepProfile, bead_loads
+
+    if values["loads.beads"] is None:
+        return None
+    profile = None
+    if values["loads.profile"] == "steps":
+        profile = StepProfile(
+            np.asarray(values["loads.step_times"], float), np.asarray(values["loads.step_factors"], float)
+        )
+    elif values["loads.profile"] == "sine":
+        profile = SineProfile(values["loads.frequency"], values["loads.phase"])
+
+    def vectors(key):  # one vector (1, 3) for every loaded bead, or one per bead (K, 3)
+        return None if values[key] is None else np.asarray(values[key], float)
+
+    return bead_loads(
+        list(values["loads.beads"]),
+        values["fiber.n_beads"],
+        force=vectors("loads.force"),
+        torque=vectors("loads.torque"),
+        profile=profile,
+        dtype=dtype,
+    )
+
+
 def build(scene) -> Problem:
     """The `Problem` of a scene: model, initial state, save times and integrator options.
 
     The model is a `FlexibleFiber` with a `FiberState`, or a `RigidFiber` with a `RigidState`; effects that are off
-    are absent from it. `save_times` `(n_save,)` are NumPy float64 from 0 to `time.duration`.
+    are absent from it; held ends are held where the initial state puts them. `save_times` `(n_save,)` are NumPy
+    float64 from 0 to `time.duration`.
     """
     import jax.numpy as jnp
 
-    from ..dynamics._build import flexible_fiber, rigid_fiber
+    from ..dynamics._build import flexible_fiber, hold_ends, rigid_fiber
     from ..geometry._states import FiberState, RigidState
 
     v = scene.values
@@ -119,6 +148,7 @@ def build(scene) -> Problem:
         flow=make_flow(v, dtype),
         hydrodynamics=v["hydrodynamics.level"],
         body_force=None if v["effects.body_force"] is None else np.asarray(v["effects.body_force"]),
+        loads=make_loads(v, dtype),
         dtype=dtype,
     )
     body = rest_body_positions(v)
@@ -145,6 +175,15 @@ def build(scene) -> Problem:
         x = x @ host_to_matrix(q_place).T + center
         q = host_multiply(np.broadcast_to(q_place, q.shape), q)
         y0 = FiberState(jnp.asarray(x, dtype), jnp.asarray(q, dtype))
+    model = hold_ends(
+        model,
+        y0,
+        first=v["ends.first"],
+        last=v["ends.last"],
+        first_axis=v["ends.first_axis"],
+        last_axis=v["ends.last_axis"],
+        relaxation_rate=v["ends.relaxation_rate"],
+    )
     n_save = round(v["time.duration"] / v["time.save_interval"]) + 1
     save_times = v["time.save_interval"] * np.arange(n_save, dtype=np.float64)
     options = IntegratorOptions(

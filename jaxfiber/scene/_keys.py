@@ -20,6 +20,10 @@ FLOW_TYPES = (
     "velocity_gradient",
 )
 FLOWS_WITH_RATE = ("simple_shear", "planar_extension", "uniaxial_extension")
+LOAD_PROFILES = ("constant", "steps", "sine")
+END_HOLDS = ("free", "tethered", "pinned", "clamped")
+"""Ways an end bead can be held: free, centre held (tethered), centre and one hinge axis (pinned), centre and
+orientation (clamped)."""
 ELASTIC_KEYS = (
     ("effects.stretch", "fiber.stretch_stiffness"),
     ("effects.bend", "fiber.bend_stiffness"),
@@ -38,8 +42,9 @@ class Key:
     """One scene key.
 
     Attributes:
-        kind: `"bool"`, `"int"`, `"float"`, `"str"`, `"choice"`, `"vec3"` (3 numbers) or `"mat3"`
-            (3×3 numbers).
+        kind: `"bool"`, `"int"`, `"float"`, `"str"`, `"choice"`, `"vec3"` (3 numbers), `"mat3"`
+            (3×3 numbers), `"ints"` (a list of integers), `"floats"` (a list of numbers) or `"vec3s"` (one 3-vector
+            or a list of them).
         unit: physical unit, `"-"` when dimensionless.
         doc: one-line meaning (also printed by `jaxfiber scene --keys`).
         default: value when the key is absent; `None` means absent/off (or required, see `doc`).
@@ -67,6 +72,12 @@ class Key:
             return "a list of 3 finite numbers"
         if self.kind == "mat3":
             return "a 3×3 list of lists of finite numbers"
+        if self.kind == "ints":
+            return "a non-empty list of integers"
+        if self.kind == "floats":
+            return "a list of finite numbers"
+        if self.kind == "vec3s":
+            return "a list of 3 finite numbers, or a non-empty list of such lists"
         what = "an integer" if self.kind == "int" else "a finite number"
         if self.minimum is not None:
             what += f" {'>' if self.exclusive else '≥'} {self.minimum:g}"
@@ -159,6 +170,42 @@ SCENE_KEYS: dict[str, Key] = {
     "effects.non_slip_relaxation_rate": Key(
         "float", "1/time", "Drift correction rate of the non-slip constraint.", 1.0, **_NONNEG
     ),
+    # --- loads on chosen beads and held ends (absent = none; `free` ends)
+    # -----------------------------------
+    "loads.beads": Key(
+        "ints",
+        "-",
+        "Loaded beads: indices from 0 (first) or negative from the end (-1 the last); with a force or torque.",
+    ),
+    "loads.force": Key(
+        "vec3s", "force", "Force on each loaded bead, lab frame: one [x, y, z] for all of them or one per bead."
+    ),
+    "loads.torque": Key(
+        "vec3s", "force·length", "Torque on each loaded bead, lab frame: one [x, y, z] for all or one per bead."
+    ),
+    "loads.profile": Key(
+        "choice",
+        "-",
+        "Time dependence s(t) of the loads: constant (s = 1), steps (piecewise constant) or "
+        "sine (s = sin(2π·frequency·t + phase)).",
+        "constant",
+        LOAD_PROFILES,
+    ),
+    "loads.step_times": Key("floats", "time", "Switching times, increasing (profile = 'steps')."),
+    "loads.step_factors": Key(
+        "floats", "-", "s(t) before the first switch, then after each: one more than step_times (profile = 'steps')."
+    ),
+    "loads.frequency": Key("float", "1/time", "Frequency f of a sine profile (profile = 'sine').", **_POS),
+    "loads.phase": Key("float", "rad", "Phase of a sine profile (default 0; profile = 'sine')."),
+    "ends.first": Key("choice", "-", "How the first bead is held.", "free", END_HOLDS),
+    "ends.last": Key("choice", "-", "How the last bead is held.", "free", END_HOLDS),
+    "ends.first_axis": Key(
+        "vec3", "-", "Hinge axis of a pinned first end, lab frame (default [0, 0, 1]; ends.first = 'pinned' only)."
+    ),
+    "ends.last_axis": Key(
+        "vec3", "-", "Hinge axis of a pinned last end, lab frame (default [0, 0, 1]; ends.last = 'pinned' only)."
+    ),
+    "ends.relaxation_rate": Key("float", "1/time", "Drift correction rate of the end constraints.", 1.0, **_NONNEG),
     # --- time integration
     # -----------------------------------------------------------------------------------
     "integrator.solver": Key("choice", "-", "ODE solver.", "tsit5", tuple(SOLVERS)),
@@ -197,6 +244,8 @@ SECTIONS = (
     "flow",
     "hydrodynamics",
     "effects",
+    "loads",
+    "ends",
     "integrator",
     "time",
     "output",
@@ -255,6 +304,8 @@ def coerce(key: str, value):
         if not (ok and all(_finite_number(v) for r in value for v in r)):
             raise bad_value(key, value, spec.allowed())
         return tuple(tuple(float(v) for v in r) for r in value)
+    if kind in ("ints", "floats", "vec3s"):
+        return _coerce_list(key, value, spec)
     if kind == "int":
         if not isinstance(value, int) or isinstance(value, bool):
             raise bad_value(key, value, spec.allowed())
@@ -264,6 +315,33 @@ def coerce(key: str, value):
         if value < spec.minimum or (spec.exclusive and value == spec.minimum):
             raise bad_value(key, value, spec.allowed())
     return int(value) if kind == "int" else float(value)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_vec3(v) -> bool:
+    return isinstance(v, list | tuple) and len(v) == 3 and all(_finite_number(x) for x in v)
+
+
+def _coerce_list(key: str, value, spec: Key):
+    """The list kinds: `ints` → tuple of int, `floats` → tuple of float, `vec3s` → tuple of 3-tuples (one vector
+    becomes a list of one)."""
+    if not isinstance(value, list | tuple):
+        raise bad_value(key, value, spec.allowed())
+    if spec.kind == "ints":
+        if not value or not all(_is_int(v) for v in value):
+            raise bad_value(key, value, spec.allowed())
+        return tuple(int(v) for v in value)
+    if spec.kind == "floats":
+        if not all(_finite_number(v) for v in value):
+            raise bad_value(key, value, spec.allowed())
+        return tuple(float(v) for v in value)
+    vectors = [value] if _is_vec3(value) else value
+    if not vectors or not all(_is_vec3(v) for v in vectors):
+        raise bad_value(key, value, spec.allowed())
+    return tuple(tuple(float(x) for x in v) for v in vectors)
 
 
 def keys_table(markdown: bool = False) -> str:

@@ -173,6 +173,86 @@ def flow_rate_or_gradient(given, values):
         )
 
 
+def loads_have_beads_and_values(given, values):
+    """Loaded beads need a force or a torque (and these need beads); indices lie in the chain, each once; a list of
+    vectors has one per loaded bead."""
+    beads = values["loads.beads"]
+    present = [k for k in ("loads.force", "loads.torque") if values[k] is not None]
+    if beads is None:
+        if present:
+            raise conflict(f"`{present[0]}` is given without `loads.beads` (the loaded bead indices)")
+        return
+    if not present:
+        raise conflict("`loads.beads` is given without `loads.force` (force) or `loads.torque` (force·length)")
+    n = values["fiber.n_beads"]
+    for b in beads:
+        if not -n <= b < n:
+            raise bad_value("loads.beads", list(beads), f"bead indices from {-n} to {n - 1} ({n} beads)")
+    if len({b % n for b in beads}) != len(beads):
+        raise bad_value("loads.beads", list(beads), "each bead once (a negative index counts from the end)")
+    for k in present:
+        if len(values[k]) not in (1, len(beads)):
+            raise bad_value(
+                k, [list(v) for v in values[k]], f"one vector for all loaded beads or one per bead ({len(beads)})"
+            )
+
+
+def load_profile_keys(given, values):
+    """A `steps` profile needs increasing `step_times` and one more `step_factors`; `sine` needs `frequency` (phase
+    default 0); each profile's keys only with it, and a time-dependent profile only with loads."""
+    profile = values["loads.profile"]
+    own = {"steps": ("loads.step_times", "loads.step_factors"), "sine": ("loads.frequency", "loads.phase")}
+    for other, keys in own.items():
+        for k in keys:
+            if other != profile and k in given:
+                raise conflict(f"`{k}` is given but loads.profile = {profile!r} (use {other!r})")
+    if profile != "constant" and values["loads.beads"] is None:
+        raise conflict(f"loads.profile = {profile!r} is given without `loads.beads`")
+    if profile == "sine":
+        if values["loads.frequency"] is None:
+            raise conflict("loads.profile = 'sine' needs `loads.frequency` (1/time)")
+        values["loads.phase"] = 0.0 if values["loads.phase"] is None else values["loads.phase"]
+    if profile == "steps":
+        times, factors = values["loads.step_times"], values["loads.step_factors"]
+        for k in own["steps"]:
+            if values[k] is None:
+                raise conflict(f"loads.profile = 'steps' needs `{k}`")
+        if not times or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise bad_value("loads.step_times", list(times), "a non-empty list of strictly increasing times")
+        if len(factors) != len(times) + 1:
+            raise bad_value(
+                "loads.step_factors", list(factors), f"{len(times) + 1} factors (one more than loads.step_times)"
+            )
+
+
+def ends_fit_the_model(given, values):
+    """Flexible fibers hold ends in any way (two held ends need 3 beads, one needs 2); a rigid fiber takes one
+    tethered end, its pivot. A hinge axis is for a pinned end (default e_z), non-zero, stored normalised."""
+    holds = {end: values[f"ends.{end}"] for end in ("first", "last")}
+    held = [end for end, hold in holds.items() if hold != "free"]
+    n = values["fiber.n_beads"]
+    if not _flexible(values):
+        if any(holds[end] != "tethered" for end in held) or len(held) > 1:
+            raise conflict(
+                f"a rigid fiber takes one tethered end (its pivot), got ends.first = {holds['first']!r}, "
+                f"ends.last = {holds['last']!r}"
+            )
+    elif held and n < (3 if len(held) == 2 else 2):
+        raise conflict(f"holding {' and '.join(held)} end(s) needs fiber.n_beads ≥ {3 if len(held) == 2 else 2}")
+    for end, hold in holds.items():
+        key = f"ends.{end}_axis"
+        if hold != "pinned":
+            if key in given:
+                raise conflict(f"`{key}` is given but ends.{end} = {hold!r} (a hinge axis is for 'pinned')")
+            continue
+        axis = np.asarray(values[key] if values[key] is not None else (0.0, 0.0, 1.0), float)
+        if np.linalg.norm(axis) == 0:
+            raise bad_value(key, list(axis), "a non-zero vector")
+        if abs(np.linalg.norm(axis) - 1) > 1e-14:
+            axis = axis / np.linalg.norm(axis)
+        values[key] = tuple(float(x) for x in axis)
+
+
 def fixed_step_needs_dt0(given, values):
     """A fixed-step solver needs its constant step `integrator.dt0`."""
     solver = values["integrator.solver"]
@@ -216,6 +296,9 @@ RULES = (
     arc_curvature,
     helix_beads_do_not_overlap,
     flow_rate_or_gradient,
+    loads_have_beads_and_values,
+    load_profile_keys,
+    ends_fit_the_model,
     fixed_step_needs_dt0,
     save_times,
     fixed_steps_fit_max_steps,

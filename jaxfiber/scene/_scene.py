@@ -50,6 +50,9 @@ BUNDLED_SCENES = (
     "sedimenting",
     "helical",
     "relaxation",
+    "cantilever",
+    "tethered_rigid",
+    "clamped_flow",
 )
 """Scene files shipped in `jaxfiber/scene/scenes/`; `load_scene` accepts these names as well as paths."""
 
