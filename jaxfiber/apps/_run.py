@@ -74,7 +74,8 @@ def run_scene(
     problem = build(scene)
     plan = SegmentPlan(problem.save_times, scene["time.segment_saves"])
     layout = lambda: row_layout(problem.model, problem.y0, plan)
-    f, start = open_output(scene, path, plan, problem.y0, resume=resume, force=force, layout=layout)
+    solver = (problem.options.solver, problem.options.choice)
+    f, start = open_output(scene, path, plan, problem.y0, resume=resume, force=force, layout=layout, solver=solver)
     t0 = plan.start_time(start.segment)
     bar = Progress("run", total=plan.duration, done=t0, enabled=progress and start.segment < plan.n_segments)
     bar.update(t0, progress_detail(t0, plan.duration) + "  compiling and integrating the first segment…")
@@ -116,6 +117,8 @@ def run_scene(
         rejected_steps=loop.rejected_steps,
         segments=loop.done,
         rheology=rheology,
+        solver=problem.options.solver,
+        solver_choice=problem.options.choice,
     )
     if progress:
         print(result.summary(), flush=True)

@@ -118,7 +118,9 @@ def _dtype(y0):
     return jax.tree_util.tree_leaves(y0)[0].dtype
 
 
-def _new_file(scene: Scene, path: str, plan: SegmentPlan, y0, force: bool, layout) -> tuple[TrajectoryFile, Start]:
+def _new_file(
+    scene: Scene, path: str, plan: SegmentPlan, y0, force: bool, layout, solver: tuple[str, str]
+) -> tuple[TrajectoryFile, Start]:
     attrs = trajectory_attrs(
         scene=scene.to_toml(),
         scene_name=scene.name,
@@ -128,6 +130,8 @@ def _new_file(scene: Scene, path: str, plan: SegmentPlan, y0, force: bool, layou
         n_beads=scene["fiber.n_beads"],
         hydrodynamics=scene["hydrodynamics.level"],
         segment_saves=plan.per,
+        solver=solver[0],
+        solver_choice=solver[1],
     )
     check_new_output(path, force=force, resumable=True)  # before the layout's compilation
     rows = layout()
@@ -150,14 +154,15 @@ def _reopened_file(scene: Scene, path: str, plan: SegmentPlan, y0) -> tuple[Traj
     return f, Start(j0, y, steps, rejected, float(attrs.get("wall_time", 0.0)))
 
 
-def open_output(scene: Scene, path: str, plan: SegmentPlan, y0, *, resume: bool, force: bool, layout):
+def open_output(scene: Scene, path: str, plan: SegmentPlan, y0, *, resume: bool, force: bool, layout, solver=("", "")):
     """The output file and where the run starts: a new file laid out by `layout()` (dataset → `(row shape, dtype)`;
     crash-consistent, `jaxfiber.io.TrajectoryFile`; refused if it exists, unless `force`), or with `resume` the
-    existing one cut back to its last committed segment boundary (`check_resumable` first).
+    existing one cut back to its last committed segment boundary (`check_resumable` first). `solver`:
+    `(solver run, why it was picked)` for a new file's attributes (`integrate.IntegratorOptions.choice`).
 
     Returns:
         `(TrajectoryFile, Start)`.
     """
     if resume:
         return _reopened_file(scene, path, plan, y0)
-    return _new_file(scene, path, plan, y0, force, layout)
+    return _new_file(scene, path, plan, y0, force, layout, solver)

@@ -99,6 +99,8 @@ class RunResult:
             `"effective_aspect_ratio"` (Jeffery r_e from γ̇T = 2π(r_e + 1/r_e)) and `"orbit_constant"`
             (Jeffery C of the initial end-to-end direction; inf in the shear plane), and for flexible
             fibers `"orbit_class"` (Forgacs–Mason class of the saved shapes, `classify_orbit`).
+        solver: the solver run (what `"auto"` stood for); solver_choice: why `"auto"` picked it (the estimated
+            stiffness ratio), `""` when the scene named the solver.
     """
 
     scene: Scene
@@ -112,6 +114,8 @@ class RunResult:
     rejected_steps: int
     segments: int
     rheology: dict | None = None
+    solver: str = ""
+    solver_choice: str = ""
 
     def summary(self) -> str:
         s = self.scene
@@ -122,7 +126,8 @@ class RunResult:
                 f"jaxfiber: scene {s.name!r}{src}",
                 f"  {s['fiber.model']} fiber, N = {s['fiber.n_beads']} beads, "
                 f"hydrodynamics {s['hydrodynamics.level']}, flow {flow}, "
-                f"solver {s['integrator.solver']}",
+                f"solver {self.solver or s['integrator.solver']}"
+                + (f" ({self.solver_choice})" if self.solver_choice else ""),
                 f"  simulated t = 0 → {self.t_end:g} of {s['time.duration']:g} "
                 f"({self.n_saved} saved states, {self.segments} segments this run)",
                 f"  wall time {self.wall_time:.1f} s, solver steps {self.steps} ({self.rejected_steps} rejected)",

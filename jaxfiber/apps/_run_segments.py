@@ -21,10 +21,10 @@ from ._run_plan import SegmentPlan, Start
 
 
 @eqx.filter_jit
-def batch_diagnostics(model, ys) -> dict:
+def batch_diagnostics(model, ys, ts) -> dict:
     """`model.diagnostics` (the datasets besides `time`, units as in `jaxfiber.io.UNITS`) of a batch of states
-    `ys` (leading axis)."""
-    return jax.vmap(model.diagnostics)(ys)
+    `ys` (leading axis) at the times `ts` (same length; a time-dependent load needs them)."""
+    return jax.vmap(model.diagnostics)(ys, ts)
 
 
 def shear_rate(model) -> float:
@@ -70,7 +70,10 @@ def segment_rows(model, host, ts, first: int, k: int, previous_angle) -> dict:
     """The rows `first … k` of a segment's host states `host` at the save times `ts`: every dataset of the file
     (diagnostics, rheology rows, `time`)."""
     ys = _first_rows(host, k)
-    rows = {name: np.asarray(a)[first : k + 1] for name, a in batch_diagnostics(model, ys).items()}
+    leaf = jax.tree_util.tree_leaves(ys)[0]
+    times = np.asarray(ts, float)
+    times = jnp.asarray(np.resize(times, leaf.shape[0]) if times.shape[0] != leaf.shape[0] else times, leaf.dtype)
+    rows = {name: np.asarray(a)[first : k + 1] for name, a in batch_diagnostics(model, ys, times).items()}
     rows.update(rheology_rows(model, rows, previous_angle))
     rows["time"] = np.asarray(ts[first : k + 1])
     return rows

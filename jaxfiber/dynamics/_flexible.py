@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
-from ..energy import AbstractEnergy, BeadLoads
+from ..energy import AbstractEnergy, BeadLoads, Bend, BodyForce, Stretch, Twist
 from ..flow import LinearFlow, quiescent
 from ..forces import EndConstraints, NonSlip, generalized_forces
 from ..geometry import FiberState, multiply, normalize
@@ -144,32 +144,59 @@ class FlexibleFiber(eqx.Module):
         return jnp.concatenate([f.reshape(-1), t.reshape(-1)])
 
     def projected_mobility(self, state: FiberState):
-        r"""The mobility $M_P$ `(6N, 6N)` from generalized forces to bead motion on the non-slip constraints.
+        r"""The mobility $M_P$ `(6N, 6N)` from generalized forces to bead motion on the constraints.
 
         $M_P = M - M J^T (J M J^T)^{-1} J M$ with $M$ the level's effective mobility (stresslets eliminated) and
-        $J$ the non-slip constraint Jacobian; $M$ itself without the constraint (1/(force·time) units per block).
+        $J$ the Jacobian of every constraint present (non-slip, held ends: `_constraint_rows`); $M$ itself without
+        constraints (1/(force·time) units per block).
         """
         x, q = state.positions, normalize(state.orientations)
         dtype = x.dtype
         a, eta = self.bead_radius.astype(dtype), self.viscosity.astype(dtype)
         m = self.hydrodynamics.linear_response(x, self._flow(dtype), a, eta).m_eff
-        if self.non_slip is None:
+        rows = self._constraint_rows(x, q)
+        if not rows:
             return m
-        _, jac = self.non_slip.residual_and_jacobian(x, q)
+        jac = jnp.concatenate([r[2] for r in rows])
         mj = m @ jac.T
-        return m - mj @ spd_solve(jac @ mj, mj.T, "Non-slip constraint matrix", check=False)
+        return m - mj @ spd_solve(jac @ mj, mj.T, "Constraint matrix", check=False)
+
+    def elastic_hessian(self, state: FiberState):
+        r"""$\partial f^{el}/\partial y$ `(6N, 7N)`: the generalized elastic forces (`elastic_forces`) differentiated
+        by the state in the coordinates of `ravel_pytree(state)` (force/length, force per unit quaternion, …).
+
+        Stretch, bend and twist couple only neighbouring beads (a body force not at all), so the matrix is banded:
+        with those terms alone it is recovered from 21 Jacobian–vector products (the beads coloured by index mod
+        3, one product per colour and state component) instead of 7N; any other term (excluded volume) makes it
+        take all 7N columns by forward mode.
+        """
+        flat, unravel = ravel_pytree(state)
+        forces = lambda z: self.elastic_forces(unravel(z))  # noqa: E731
+        n = state.positions.shape[0]
+        if n < 4 or not all(isinstance(e, (Stretch, Bend, Twist, BodyForce)) for e in self.energies):
+            return jax.jacfwd(forces)(flat)
+        dtype = flat.dtype
+        bead = jnp.concatenate([jnp.repeat(jnp.arange(n), 3), jnp.repeat(jnp.arange(n), 4)])  # bead of a column
+        comp = jnp.concatenate([jnp.tile(jnp.arange(3), n), 3 + jnp.tile(jnp.arange(4), n)])  # its component
+        seeds = (bead[None, :] % 3 == jnp.arange(3)[:, None, None] % 3) & (comp[None, :] == jnp.arange(7)[:, None])
+        seeds = seeds.reshape(21, -1).astype(dtype)  # (colour, component) → the columns it sums
+        sums = jax.vmap(lambda v: jax.jvp(forces, (flat,), (v,))[1])(seeds)  # (21, 6N)
+        row_bead = jnp.tile(jnp.arange(n), 2).repeat(3)  # bead of each generalized-force row
+        near = jnp.abs(row_bead[:, None] - bead[None, :]) <= 1  # (6N, 7N)
+        picked = sums[(bead % 3) * 7 + comp, :].T  # column (j, k) of the compressed products, every row
+        return jnp.where(near, picked, jnp.zeros((), dtype))
 
     def stiff_jacobian(self, t, state: FiberState):
         r"""The stiff part of $\partial\dot y/\partial y$, `(7N, 7N)` in the coordinates of `ravel_pytree(state)`
-        (positions, then orientations), for the Rosenbrock-W step (`jaxfiber.integrate.RosenbrockW`).
+        (positions, then orientations): the Newton matrix of the stiff path (`jaxfiber.integrate.StiffESDIRK`) and
+        the matrix of the Rosenbrock-W step (`jaxfiber.integrate.RosenbrockW`).
 
         $J = B\,M_P\,\partial f^{el}/\partial y$: the Hessian of the elastic energy (generalized forces by forward
         mode, O(N) work each) through the projected mobility $M_P$ (`projected_mobility`), mapped to state rates by
         $B$ ($\dot x = u$, $\dot q_i = \tfrac12(0,\omega_i)\otimes q_i$). It leaves out the slow terms: the change of
         the mobility with the positions times the (small, quasi-static) forces, and the imposed flow. Units 1/time.
         """
-        flat, unravel = ravel_pytree(state)
-        grad_f = jax.jacfwd(lambda z: self.elastic_forces(unravel(z)))(flat)  # (6N, 7N)
+        grad_f = self.elastic_hessian(state)  # (6N, 7N)
         n = state.positions.shape[0]
         q = state.orientations
         w, v = q[:, :1], q[:, 1:]

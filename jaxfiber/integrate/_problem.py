@@ -18,6 +18,7 @@ class IntegratorOptions:
         rtol, atol: tolerances of the adaptive step-size controller (relative; state units).
         dt0: initial (adaptive) or constant (fixed-step) step, time units; `None` lets diffrax choose.
         max_steps: the most solver steps a run may take.
+        choice: why the solver was picked when the scene asked for `"auto"` (`SolverChoice.reason`), else `""`.
     """
 
     solver: str = "tsit5"
@@ -25,10 +26,13 @@ class IntegratorOptions:
     atol: float = 1e-8
     dt0: float | None = None
     max_steps: int = 100_000
+    choice: str = ""
 
     def as_kwargs(self) -> dict:
         """The keyword arguments of `simulate`."""
-        return dataclasses.asdict(self)
+        kwargs = dataclasses.asdict(self)
+        del kwargs["choice"]
+        return kwargs
 
 
 @dataclasses.dataclass(frozen=True)

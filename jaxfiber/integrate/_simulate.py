@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from ._auto import choose_solver
 from ._solvers import as_adjoint, solver_entry
 
 
@@ -84,7 +85,8 @@ def simulate(
         y0: initial `FiberState` / `RigidState`.
         save_times: `(n_save,)` increasing times (time units) at which the state is saved; the run ends at the last.
         t0: start time (default: the first save time).
-        solver: a name of `SOLVERS`, or a diffrax solver instance (adaptive; the caller configures it).
+        solver: a name of `SOLVERS`, or a diffrax solver instance (adaptive; the caller configures it). `"auto"`
+            picks `"stiff"` or `"tsit5"` from the model's stiffness (`choose_solver`; needs concrete parameters).
         rtol, atol: tolerances of the adaptive step-size controller (ignored by fixed-step solvers).
         dt0: initial (adaptive) or constant (fixed) step, time units; `None` lets diffrax choose (adaptive only).
         max_steps: the most steps the solver may take.
@@ -104,6 +106,13 @@ def simulate(
         raise ValueError("`save_times` must be non-decreasing.")
     t0 = save_times[0] if t0 is None else jnp.asarray(t0, dtype=dtype)
     t1 = save_times[-1]
+    if isinstance(solver, str) and solver == "auto":
+        if any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(model)):
+            raise ValueError(
+                "solver='auto' reads the model's stiffnesses and cannot inside a traced function (jit, grad, vmap): "
+                "pick the solver outside, e.g. `jaxfiber.integrate.choose_solver(model, duration).solver`."
+            )
+        solver = choose_solver(model, float(t1 - t0)).solver
     if isinstance(solver, dfx.AbstractSolver):
         solver_obj, adaptive, implicit, label = solver, True, isinstance(solver, dfx.AbstractImplicitSolver), None
     else:

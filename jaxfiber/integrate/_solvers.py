@@ -14,6 +14,7 @@ import optimistix as optx
 
 from .._misc import nearest
 from ..hydro import LoopBatchedLU
+from ._esdirk import StiffESDIRK
 from ._rosenbrock import RosenbrockW
 
 
@@ -23,19 +24,19 @@ class SolverEntry:
 
     Attributes:
         name: the registry name (scene key `integrator.solver`).
-        solver_class: the diffrax solver class.
+        solver_class: the diffrax solver class (`None` for `"auto"`, which stands for another entry).
         adaptive: `True` for an adaptive step (PID controller at rtol/atol); `False` for a constant step `dt0`.
         doc: one line for `jaxfiber scene --keys` and the docs.
     """
 
     name: str
-    solver_class: type
+    solver_class: type | None
     adaptive: bool
     doc: str
 
     @property
     def implicit(self) -> bool:
-        return issubclass(self.solver_class, dfx.AbstractImplicitSolver)
+        return self.solver_class is not None and issubclass(self.solver_class, dfx.AbstractImplicitSolver)
 
     def make(self, rtol: float, atol: float) -> dfx.AbstractSolver:
         """The diffrax solver instance.
@@ -46,6 +47,12 @@ class SolverEntry:
         linear solves are `hydro._linalg.LoopBatchedLU` (LU that loops over a vmapped batch on CPU), so a vmap over
         implicit runs (a sweep) cannot hang jaxlib's thread pool.
         """
+        if self.solver_class is None:
+            raise ValueError(
+                "solver 'auto' stands for another solver: resolve it with `choose_solver(model, duration)`."
+            )
+        if self.solver_class is StiffESDIRK:
+            return StiffESDIRK(jacobian=model_stiff_jacobian, rtol=rtol, atol=atol)
         if self.solver_class is RosenbrockW:
             return RosenbrockW(jacobian=model_stiff_jacobian)
         if self.implicit:
@@ -54,7 +61,8 @@ class SolverEntry:
 
 
 def model_stiff_jacobian(t, y, model):
-    """The Rosenbrock-W matrix of a fiber model: `model.stiff_jacobian(t, y)` (the `args` of the solve is the model)."""
+    """The stiff Jacobian of a fiber model, `model.stiff_jacobian(t, y)` (the `args` of the solve is the model): the
+    matrix of the stiff path's Newton iteration and of the Rosenbrock-W step."""
     return model.stiff_jacobian(t, y)
 
 
@@ -63,14 +71,26 @@ def _entries(*entries: SolverEntry) -> dict[str, SolverEntry]:
 
 
 SOLVERS: dict[str, SolverEntry] = _entries(
-    SolverEntry("tsit5", dfx.Tsit5, True, "explicit Runge-Kutta 5(4), adaptive (the default)"),
+    SolverEntry(
+        "auto",
+        None,
+        True,
+        "the scene default: stiff when the estimated elastic relaxation rate exceeds 1000× the flow rate, else tsit5",
+    ),
+    SolverEntry(
+        "stiff",
+        StiffESDIRK,
+        True,
+        "ESDIRK 5(4) with Newton on the refreshed elastic Jacobian, adaptive: stiff fibers at flat cost",
+    ),
+    SolverEntry("tsit5", dfx.Tsit5, True, "explicit Runge-Kutta 5(4), adaptive"),
     SolverEntry("dopri5", dfx.Dopri5, True, "explicit Dormand-Prince 5(4), adaptive"),
     SolverEntry("dopri8", dfx.Dopri8, True, "explicit Dormand-Prince 8(7), adaptive"),
     SolverEntry(
         "rosw",
         RosenbrockW,
         True,
-        "linearly implicit Rosenbrock-W (ROS34PW2), the fiber's elastic Jacobian, adaptive: stiff fibers at flat cost",
+        "linearly implicit Rosenbrock-W (ROS34PW2) on the elastic Jacobian, adaptive (steps grow ~1.6×/decade of E*)",
     ),
     SolverEntry("kvaerno3", dfx.Kvaerno3, True, "implicit ESDIRK 3(2) for stiff fibers, adaptive"),
     SolverEntry("kvaerno5", dfx.Kvaerno5, True, "implicit ESDIRK 5(4) for stiff fibers, adaptive"),
@@ -79,8 +99,9 @@ SOLVERS: dict[str, SolverEntry] = _entries(
     SolverEntry("midpoint", dfx.Midpoint, False, "explicit midpoint, constant step dt0"),
     SolverEntry("tsit5_fixed", dfx.Tsit5, False, "Tsit5 at a constant step dt0"),
 )
-"""Registered solvers by name: explicit adaptive (tsit5 default, dopri5, dopri8), implicit adaptive for stiff fibers
-(kvaerno3, kvaerno5), fixed step (euler, heun, midpoint, tsit5_fixed)."""
+"""Registered solvers by name: `auto` (the scene default: `stiff` or `tsit5`, `_auto.choose_solver`), the stiff path
+`stiff` (`StiffESDIRK`), explicit adaptive (tsit5, dopri5, dopri8), linearly implicit `rosw`, implicit with diffrax's
+dense Newton (kvaerno3, kvaerno5), fixed step (euler, heun, midpoint, tsit5_fixed)."""
 
 ADJOINTS: dict[str, Callable[[], dfx.AbstractAdjoint]] = {
     "recursive_checkpoint": dfx.RecursiveCheckpointAdjoint,

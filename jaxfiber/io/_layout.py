@@ -88,9 +88,12 @@ def trajectory_attrs(
     n_beads: int,
     hydrodynamics: str,
     segment_saves: int,
+    solver: str = "",
+    solver_choice: str = "",
 ) -> dict:
     """The attributes of a new trajectory file: the given scene description (`scene` the resolved TOML text,
-    `dtype` e.g. `"float64"`, `model` `"flexible"` or `"rigid"`, `segment_saves` saves per output segment), the
+    `dtype` e.g. `"float64"`, `model` `"flexible"` or `"rigid"`, `segment_saves` saves per output segment, `solver`
+    the solver run and `solver_choice` why `"auto"` picked it), the
     package versions, status `"running"` and zero counters (`wall_time` in s)."""
     return dict(
         scene=scene,
@@ -103,6 +106,8 @@ def trajectory_attrs(
         n_beads=n_beads,
         hydrodynamics=hydrodynamics,
         segment_saves=segment_saves,
+        solver=solver,
+        solver_choice=solver_choice,
         status="running",
         wall_time=0.0,
         steps=0,

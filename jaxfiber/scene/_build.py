@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..geometry._quaternion import host_from_axis_angle, host_multiply, host_to_matrix
-from ..integrate import IntegratorOptions, Problem
+from ..integrate import IntegratorOptions, Problem, choose_solver
 from ._keys import ELASTIC_KEYS
 
 # Quaternions here use the host-side NumPy twin of geometry._quaternion (no eager jax.numpy op during set-up).
@@ -186,8 +186,13 @@ def build(scene) -> Problem:
     )
     n_save = round(v["time.duration"] / v["time.save_interval"]) + 1
     save_times = v["time.save_interval"] * np.arange(n_save, dtype=np.float64)
+    solver, choice = v["integrator.solver"], ""
+    if solver == "auto":
+        picked = choose_solver(model, float(save_times[-1] - save_times[0]))
+        solver, choice = picked.solver, picked.reason
     options = IntegratorOptions(
-        solver=v["integrator.solver"],
+        solver=solver,
+        choice=choice,
         rtol=v["integrator.rtol"],
         atol=v["integrator.atol"],
         dt0=v["integrator.dt0"],

@@ -208,7 +208,14 @@ SCENE_KEYS: dict[str, Key] = {
     "ends.relaxation_rate": Key("float", "1/time", "Drift correction rate of the end constraints.", 1.0, **_NONNEG),
     # --- time integration
     # -----------------------------------------------------------------------------------
-    "integrator.solver": Key("choice", "-", "ODE solver.", "tsit5", tuple(SOLVERS)),
+    "integrator.solver": Key(
+        "choice",
+        "-",
+        "ODE solver; `auto` picks `stiff` when the estimated elastic relaxation rate exceeds 1000× the flow rate "
+        "(the run summary and the file's `solver_choice` say why), else `tsit5`.",
+        "auto",
+        tuple(SOLVERS),
+    ),
     "integrator.rtol": Key("float", "-", "Relative tolerance (adaptive solvers).", 1e-6, **_POS),
     "integrator.atol": Key(
         "float",

@@ -292,7 +292,9 @@ def test_default_scene_builds_the_documented_fiber():
     ks, kb, kt = jf.psm_stiffness(500.0, 500.0 / 2.6, 1.0)
     assert float(model.energies[1].stiffness) == pytest.approx(kb, rel=EXACT)
     assert float(model.flow.velocity_gradient[0, 1]) == 1.0
-    assert kwargs["solver"] == scene["integrator.solver"] and len(save_times) == 121
+    # "auto" resolves to the explicit solver at E* = 500: λ_max = 4 k_s/(6πηa) = 167/time against γ̇ = 1
+    assert scene["integrator.solver"] == "auto" and kwargs["solver"] == "tsit5" and len(save_times) == 121
+    assert "167" in problem.options.choice and "tsit5" in problem.options.choice
 
 
 # --- the Scene object

@@ -1,0 +1,288 @@
+r"""The stiff path: an ESDIRK step whose Newton iteration refreshes the fiber's stiff Jacobian at every iterate.
+
+**Why this method (measured, `benchmarks/bench_stiff.py`).** A stiff fiber ($E^* = E/(\eta\dot\gamma)$ of
+$10^4$–$10^9$) relaxes its bonds and bends at rates $\lambda \propto E^*$ while it turns in the flow at rate
+$\omega \sim \dot\gamma$. Explicit steps must resolve $\lambda$. Every method that *freezes* a matrix over a step
+fails in a subtler way: the stiff directions (along and across each bond) turn with the fiber, by $\theta = \omega h$
+within a step, and a frozen matrix mistakes the turned stiff force for a slow one. A linearly implicit
+Rosenbrock-W step (`RosenbrockW`) and a chord (simplified Newton) iteration both then need steps that shrink as
+$E^*$ grows: at N = 10, free drain, over one rotation, ROS34PW2 took 847 → 3693 steps from $E^* = 10^4$ to
+$10^7$, a chord Kvaerno5 638 → 3993. With the matrix refreshed at every Newton iterate the cost is flat: Kvaerno5
+117 → 123 steps, Kvaerno4 368 → 391, Kvaerno3 987 → 1015 over the same range. The matrix is cheap to refresh
+because it is known in closed form: $J = B\,M_P\,\partial f^{el}/\partial y$ (`FlexibleFiber.stiff_jacobian`, the
+projected mobility times the Hessian of the elastic energy), exact in its stiff part; what it leaves out (the change
+of the mobility with the shape times the quasi-static forces, the flow) is O(1) and only slows Newton's
+convergence by a factor O($h$).
+
+**The method.** Kvaerno's ESDIRK 5(4) tableau (`diffrax.Kvaerno5.tableau`: explicit first stage, six implicit
+stages with one diagonal $\gamma = 0.26$, stiffly accurate, L-stable, embedded order 4). Stage $i$ solves
+$Z_i = y_0 + h\sum_{j<i} a_{ij}k_j + h\gamma f(Z_i)$ by Newton with $W = I - h\gamma J(Z)$ factorised at each
+iterate (stopping when the scaled update is below `newton_tolerance` of the step controller's tolerance; no
+early exit on the contraction rate and no divergence test, both measured to reject 3–4× more steps at
+$E^* = 10^7$; holding the projected mobility over a step and refreshing only the Hessian took 38× more steps), and
+takes $k_i = (Z_i - y_0 - h\sum_{j<i} a_{ij}k_j)/(h\gamma)$ from the stage equation, not from $f(Z_i)$, whose
+stiff part would amplify the iteration's remainder by $E^*$. A stage that does not converge rejects the step (the
+controller halves it). The error estimate $h\sum_j (b_j - \hat b_j)k_j$ is filtered by $W^{-1}$, which damps its
+stiff components and leaves the slow ones unchanged to O(h).
+
+**Saved states stay on the slow manifold without pinning steps to the save times.** A polynomial through a turning
+fiber cuts its chords: an interpolated state stretches the bonds by $\sim(\omega h)^4$, which at $E^* = 10^7$ is
+20× the quasi-static bond strain, and its tension (∝ $E^*$ × strain) would be wrong. `StiffHermite` interpolates by
+the cubic Hermite polynomial $\tilde y(t)$ and then relaxes its stiff part with one Newton step of the quasi-static
+balance at $\tilde y$: $y = \tilde y + (I - h\gamma J(\tilde y))^{-1} h\gamma\,(f(\tilde y) - \dot{\tilde y})$. A
+stiff component of rate $\lambda$ keeps $1/(1 + h\gamma\lambda)$ of its interpolation error; a slow one moves by
+$h\gamma$ times the interpolant's derivative error, O($h^4$) like the interpolation itself. It costs one right-hand
+side and one factorisation per saved state, against a full step (six stages of Newton) for a pinned save.
+
+**Derivatives.** Each stage's Newton solve is differentiated implicitly (`jax.custom_jvp`): the tangent solves
+$(I - h\gamma\,\partial f/\partial y)\,\dot Z = \dot b + h\gamma\,\partial f/\partial\theta\,\dot\theta$ with the
+*exact* $\partial f/\partial y$ (Jacobian–vector products) by iterative refinement preconditioned by $W$
+(`lax.custom_linear_solve`, so reverse mode transposes it), which converges at rate O($h$). So a gradient is the
+derivative of the discrete solution, whatever approximation the Newton matrix makes. **Forward mode with
+`adjoint="direct"` only, for now:** `jax.jvp`/`jax.jacfwd` through such a solve work and match central
+differences (tests), but the default checkpointed adjoint and reverse mode
+(`jax.grad` through `diffeqsolve`, hence `jaxfiber.fit`) fails inside diffrax's checkpointed loop with JAX's
+"Linearization failed to produce known values" (the stage solve alone reverse-differentiates, also under
+`jax.checkpoint`); fit a stiff fiber with `solver = "rosw"` until that is found. All LU factorisations are
+`hydro._linalg`'s, which never issue a batched LAPACK call on CPU: a `vmap` over runs (a sweep) is safe.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import ClassVar
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+from jaxtyping import Array
+
+from ..hydro._linalg import lu_factor, lu_solve
+
+_TABLEAU = dfx.Kvaerno5.tableau
+_GAMMA = float(_TABLEAU.a_diagonal[1])
+
+
+class _Config(eqx.Module):
+    """The iteration's static settings (hashable: they key the compilation)."""
+
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    newton_tolerance: float = eqx.field(static=True)
+    max_iterations: int = eqx.field(static=True)
+    refinement_tolerance: float = eqx.field(static=True)
+    max_refinements: int = eqx.field(static=True)
+
+
+def _rms(v, scale):
+    return jnp.sqrt(jnp.mean((v / scale) ** 2))
+
+
+def _factor(jac, z, args, hg):
+    """LU of the Newton matrix $W = I - h\\gamma J(z)$, held fixed under differentiation (the stage derivatives
+    come from the implicit function theorem with the exact Jacobian, `_stage_jvp`)."""
+    w = jnp.eye(z.shape[0], dtype=z.dtype) - hg * jac(z, args).astype(z.dtype)
+    return lu_factor(jax.lax.stop_gradient(w))
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
+def _stage(vf, jac, cfg: _Config, base, z0, hg, args):
+    """Solve $Z = $ `base` $+ h\\gamma f(Z)$ by Newton from `z0`; returns `(Z, failed)` (`failed` 1.0 or 0.0)."""
+
+    def cond(c):
+        _, k, done, fail, _ = c
+        return ~done & ~fail
+
+    def body(c):
+        z, k, _, _, prev = c
+        dz = -lu_solve(_factor(jac, z, args, hg), z - base - hg * vf(z, args))
+        z = z + dz
+        nrm = _rms(dz, cfg.atol + cfg.rtol * jnp.abs(z))
+        # converged when the update is small. (Stopping earlier on the contraction, Hairer & Wanner IV.8, was
+        # measured to leave enough error in the stiff components to triple the rejected steps at E* = 1e7.)
+        done = nrm < cfg.newton_tolerance
+        fail = ~done & ((k + 1 >= cfg.max_iterations) | ~jnp.isfinite(nrm))
+        return z, k + 1, done, fail, nrm
+
+    inf = jnp.asarray(jnp.inf, z0.dtype)
+    z, _, _, fail, _ = jax.lax.while_loop(cond, body, (z0, 0, False, False, inf))
+    return z, fail.astype(z.dtype)
+
+
+def _refinement(lu, trans, cfg: _Config):
+    """`solve(matvec, b)` for `lax.custom_linear_solve`: refinement $x \\leftarrow x + W^{-1}(b - Ax)$."""
+
+    def solve(matvec, b):
+        def cond(c):
+            _, r, k = c
+            return (k < cfg.max_refinements) & (jnp.linalg.norm(r) > cfg.refinement_tolerance * jnp.linalg.norm(b))
+
+        def body(c):
+            x, r, k = c
+            x = x + lu_solve(lu, r, trans=trans)
+            return x, b - matvec(x), k + 1
+
+        x = lu_solve(lu, b, trans=trans)
+        x, _, _ = jax.lax.while_loop(cond, body, (x, b - matvec(x), 0))
+        return x
+
+    return solve
+
+
+@_stage.defjvp
+def _stage_jvp(vf, jac, cfg, primals, tangents):
+    base, z0, hg, args = primals
+    d_base, _, d_hg, d_args = tangents
+    z, fail = _stage(vf, jac, cfg, base, z0, hg, args)
+    fz, df = jax.jvp(lambda a: vf(z, a), (args,), (d_args,))
+    rhs = d_base + d_hg * fz + hg * df
+    lu = _factor(jac, z, args, hg)
+
+    def matvec(v):
+        return v - hg * jax.jvp(lambda y: vf(y, args), (z,), (v,))[1]
+
+    dz = jax.lax.custom_linear_solve(
+        matvec, rhs, solve=_refinement(lu, 0, cfg), transpose_solve=_refinement(lu, 1, cfg)
+    )
+    return (z, fail), (dz, jnp.zeros_like(fail))
+
+
+class _Relaxation(eqx.Module):
+    """The stiff relaxation of an interpolated state (module docstring); a pytree, so it travels in `dense_info`."""
+
+    vector_field: Callable = eqx.field(static=True)
+    jacobian: Callable = eqx.field(static=True)
+    terms: dfx.AbstractTerm
+    args: object
+    t0: Array
+    hg: Array
+
+    def __call__(self, y, y_dot):
+        flat, unravel = ravel_pytree(y)
+        rate = ravel_pytree(self.vector_field(self.terms, self.t0, unravel(flat), self.args))[0]
+        flat_dot = ravel_pytree(y_dot)[0]
+        lu = _factor(lambda z, a: self.jacobian(self.t0, unravel(z), a), flat, self.args, self.hg)
+        return unravel(flat + lu_solve(lu, self.hg * (rate - flat_dot)))
+
+
+class StiffHermite(dfx.AbstractLocalInterpolation):
+    """Cubic Hermite dense output of `StiffESDIRK`, relaxed onto the slow manifold (module docstring)."""
+
+    t0: Array
+    t1: Array
+    y0: object
+    y1: object
+    k0: object
+    k1: object
+    relax: _Relaxation
+
+    def evaluate(self, t0, t1=None, left=True):
+        del left
+        if t1 is not None:
+            return jax.tree.map(lambda a, b: a - b, self.evaluate(t1), self.evaluate(t0))
+        h = self.t1 - self.t0
+        s = (t0 - self.t0) / h
+
+        def value(y0, y1, k0, k1):
+            return (
+                (2 * s**3 - 3 * s**2 + 1) * y0
+                + (s**3 - 2 * s**2 + s) * k0
+                + (-2 * s**3 + 3 * s**2) * y1
+                + (s**3 - s**2) * k1
+            )
+
+        def rate(y0, y1, k0, k1):
+            return (
+                (6 * s**2 - 6 * s) * y0
+                + (3 * s**2 - 4 * s + 1) * k0
+                + (-6 * s**2 + 6 * s) * y1
+                + (3 * s**2 - 2 * s) * k1
+            ) / h
+
+        parts = (self.y0, self.y1, self.k0, self.k1)
+        return self.relax(jax.tree.map(value, *parts), jax.tree.map(rate, *parts))
+
+
+def _term_vector_field(terms, t, y, args):
+    return terms.vf(t, y, args)
+
+
+class StiffESDIRK(dfx.AbstractAdaptiveSolver):
+    """Kvaerno's ESDIRK 5(4) with a Newton iteration on the fiber's refreshed stiff Jacobian (module docstring).
+
+    Attributes:
+        jacobian: `jacobian(t, y, args) -> (n, n)`: $\\partial f/\\partial y$ at least in its stiff part, in the
+            coordinates of `ravel_pytree(y)` (for a fiber model: `model.stiff_jacobian`).
+        rtol, atol: the step-size controller's tolerances (the Newton iteration is stopped relative to them).
+        newton_tolerance: stop a stage's Newton iteration when its scaled update is below this (dimensionless).
+        max_iterations: Newton iterations a stage may take before the step is rejected.
+    """
+
+    term_structure: ClassVar = dfx.ODETerm
+    interpolation_cls: ClassVar = StiffHermite
+    jacobian: Callable = eqx.field(static=True)
+    rtol: float = eqx.field(static=True, default=1e-6)
+    atol: float = eqx.field(static=True, default=1e-8)
+    newton_tolerance: float = eqx.field(static=True, default=0.03)
+    max_iterations: int = eqx.field(static=True, default=15)
+
+    def order(self, terms):
+        return 5
+
+    def error_order(self, terms):
+        return 5
+
+    def init(self, terms, t0, t1, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del made_jump
+        h = t1 - t0
+        hg = h * _GAMMA
+        flat0, unravel = ravel_pytree(y0)
+        cfg = _Config(self.rtol, self.atol, self.newton_tolerance, self.max_iterations, 1e-13, 40)
+
+        # `a` = (t, terms, args): they travel as arguments, not in the closures (the time carries tangents under a
+        # checkpointed adjoint, diffrax's wrapped terms carry a traced direction, and a custom_jvp's
+        # non-differentiable arguments must not close over tracers)
+        dynamic, static = eqx.partition((terms, args), eqx.is_array)
+
+        def vf(z, a):
+            terms_, args_ = eqx.combine(a[1], static)
+            return ravel_pytree(terms_.vf(a[0], unravel(z), args_))[0]
+
+        def jac(z, a):
+            return self.jacobian(a[0], unravel(z), eqx.combine(a[1], static)[1])
+
+        ks = [ravel_pytree(solver_state)[0]]
+        failed = jnp.zeros((), flat0.dtype)
+        for i in range(1, _TABLEAU.num_stages):
+            base = flat0 + h * sum(float(a) * k for a, k in zip(_TABLEAU.a_lower[i - 1], ks, strict=True))
+            guess = flat0 + h * sum(float(a) * k for a, k in zip(_TABLEAU.a_predictor[i - 1], ks, strict=True))
+            z, fail = _stage(vf, jac, cfg, base, guess, hg, (t0, dynamic))
+            failed = jnp.maximum(failed, fail)
+            ks.append((z - base) / hg)
+        err = lu_solve(
+            _factor(jac, z, (t0, dynamic), hg), h * sum(float(b) * k for b, k in zip(_TABLEAU.b_error, ks, strict=True))
+        )
+        err = jnp.where((failed > 0) | ~jnp.all(jnp.isfinite(z)), jnp.inf, err)
+        y1, f1 = unravel(z), unravel(ks[-1])
+        relax = _Relaxation(_term_vector_field, self.jacobian, terms, args, t0, hg)
+        dense_info = dict(
+            y0=y0,
+            y1=y1,
+            k0=jax.tree.map(lambda v: h * v, solver_state),
+            k1=jax.tree.map(lambda v: h * v, f1),
+            relax=relax,
+        )
+        return y1, unravel(err), dense_info, f1, dfx.RESULTS.successful
+
+
+_ = np
