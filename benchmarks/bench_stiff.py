@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+import diffrax as dfx
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -91,7 +92,7 @@ def main(argv=None) -> int:
                         print(f"N={n:3d} {level:10s} E*={e:.0e} tsit5 skipped (~{explicit_steps:.0f} steps)")
                         continue
                     sol, wall, compile_s = _run(model, y0, ts, solver, 1e-6, 1e-8)
-                    ok = bool(sol.result == sol.result.successful)
+                    ok = bool(sol.result == dfx.RESULTS.successful)
                     obs = _observables(model, ts, sol) if ok else (np.nan,) * 3
                     rec = dict(
                         n_beads=n,
