@@ -12,6 +12,7 @@ that angle from $e_x$ in the x–y (shear) plane, i.e. `fiber.initial.direction 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -167,6 +168,21 @@ def sweep_members(scene: Scene, vary: Mapping, *, zip: bool = False):
     keys, members, shape = expand_vary(vary, zip=zip)
     scenes = member_scenes(scene, keys, members)
     values = {k: np.asarray([m[i] for m in members]) for i, k in enumerate(keys)}
-    problems = [build(s) for s in scenes]
+    problems = _one_solver([build(s) for s in scenes])
     check_compatible(scene, keys, members, problems)
     return keys, shape, values, scenes, problems
+
+
+def _one_solver(problems: list[Problem]) -> list[Problem]:
+    """Members whose `"auto"` solver resolved differently all run the stiff path (one program for the sweep; the
+    stiff path is accurate at every stiffness, the explicit one only affordable for the soft members)."""
+    picked = {p.options.solver for p in problems if p.options.choice}
+    if len(picked) < 2 or "stiff" not in picked:
+        return problems
+    note = "; the sweep runs every member on 'stiff' (its stiffest members need it)"
+    return [
+        p.replace(options=dataclasses.replace(p.options, solver="stiff", choice=p.options.choice + note))
+        if p.options.choice
+        else p
+        for p in problems
+    ]

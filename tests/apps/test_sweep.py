@@ -92,10 +92,21 @@ def test_sweep_members_equal_individual_runs(chunked):
     np.testing.assert_array_equal(result.time, problem.save_times)
 
 
+def test_auto_runs_a_mixed_stiffness_sweep_on_the_stiff_path():
+    """'auto' members that resolve to tsit5 and to stiff all run 'stiff' (one program), and say so."""
+    from jaxfiber.apps._sweep_members import sweep_members
+
+    *_, problems = sweep_members(base_scene(), {"fiber.bend_stiffness": [5.0, 1e6]})
+    assert [p.options.solver for p in problems] == ["stiff", "stiff"]
+    assert (
+        "→ tsit5" in problems[0].options.choice and "sweep runs every member on 'stiff'" in problems[0].options.choice
+    )
+
+
 def test_a_failing_member_does_not_spoil_the_others(chunked):
     result, _ = chunked
-    failing = sweep(
-        base_scene(),
+    failing = sweep(  # the explicit solver at k_b = 1e6 runs into max_steps ("auto" would take the stiff path)
+        base_scene().replace(**{"integrator.solver": "tsit5"}),
         {"fiber.bend_stiffness": [5.0, 1e6, 20.0, 10.0]},
         chunk_size=CHUNK,
         progress=False,
