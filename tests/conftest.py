@@ -9,3 +9,18 @@ is tested explicitly by passing float32 inputs (dtype in = dtype out).
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+import gc  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop JAX's compiled programs after each test module. A full run in one process compiles hundreds of
+    programs; twice in three local full runs XLA then crashed (SIGSEGV) inside a compilation late in the run, a
+    compilation that passes when its test module runs alone (`tests/hydro/test_linalg.py`). Modules share no
+    compiled programs, so this costs nothing but bounds what one process holds."""
+    yield
+    jax.clear_caches()
+    gc.collect()

@@ -104,7 +104,7 @@ def test_output_equals_the_in_memory_solution(tiny_run):
     # segment boundary (a batch of segment size, so the compiled diagnostics are reused) ...
     rows = slice(2, 6)
     batch = jf.FiberState(jnp.asarray(out["positions"][rows]), jnp.asarray(out["orientations"][rows]))
-    again = batch_diagnostics(model, batch)
+    again = batch_diagnostics(model, batch, jnp.asarray(out["time"][rows]))
     for name in (
         "velocities",
         "angular_velocities",
