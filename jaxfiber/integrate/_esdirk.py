@@ -57,7 +57,6 @@ import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
@@ -283,6 +282,3 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
             relax=relax,
         )
         return y1, unravel(err), dense_info, f1, dfx.RESULTS.successful
-
-
-_ = np
