@@ -51,6 +51,32 @@ class ValueRange(Sequence):
         return f"{self.kind}({self.a:g}, {self.b:g}, {self.n})"
 
 
+class ValueChain(Sequence):
+    """Plain values and ranges in the order given (`100,geomspace(100,1000,5)`), made only when first read, so that
+    a range mixed with plain values is refused from its length alone too (`jaxfiber.apps.sweep`'s memory guard)."""
+
+    def __init__(self, pieces: Sequence[Sequence]):
+        self.pieces = tuple(pieces)
+        self._values = None
+
+    def values(self) -> list:
+        if self._values is None:
+            self._values = [v for piece in self.pieces for v in piece]
+        return self._values
+
+    def __len__(self) -> int:
+        return sum(len(piece) for piece in self.pieces)
+
+    def __getitem__(self, i):
+        return self.values()[i]
+
+    def __iter__(self):
+        return iter(self.values())
+
+    def __repr__(self) -> str:
+        return ",".join(repr(p) if isinstance(p, ValueRange) else ",".join(map(repr, p)) for p in self.pieces)
+
+
 def _split_top(text: str) -> list[str]:
     """`text` split at the commas outside parentheses and brackets."""
     items, depth, start = [], 0, 0
@@ -82,7 +108,8 @@ def _range(key: str, item: str) -> ValueRange:
 def parse_vary(text: str) -> tuple[str, Sequence]:
     """`KEY=V1,V2,...` → `(key, values)`. Values: numbers, true/false, strings; vectors as `[1,0,0],[0,1,0]`;
     ranges `linspace(a,b,n)` and `geomspace(a,b,n)` (n values from a to b, in the key's unit; a range alone is a
-    `ValueRange`, computed when read). A bad value names the key and what is valid."""
+    `ValueRange`, computed when read, and ranges mixed with values a `ValueChain`, the same). A bad value names
+    the key and what is valid."""
     if "=" not in text:
         raise ValueError(f"--vary takes KEY=V1,V2,..., got {text!r}.")
     key, _, rhs = text.partition("=")
@@ -97,16 +124,20 @@ def parse_vary(text: str) -> tuple[str, Sequence]:
     items = _split_top(rhs)
     if len(items) == 1:
         return key, _range(key, items[0])
-    values: list = []
+    pieces: list = []
     for item in items:
         if "(" in item or ")" in item:
-            values.extend(_range(key, item))
+            pieces.append(_range(key, item))
+            continue
+        try:
+            value = json.loads(item)
+        except json.JSONDecodeError:
+            value = item
+        if pieces and isinstance(pieces[-1], list):
+            pieces[-1].append(value)
         else:
-            try:
-                values.append(json.loads(item))
-            except json.JSONDecodeError:
-                values.append(item)
-    return key, values
+            pieces.append([value])
+    return key, ValueChain(pieces)
 
 
 def parse_vary_options(texts) -> dict:

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from scene_cases import TINY, toml_of
+from scene_cases import TINY, tiny, toml_of
 
 import jaxfiber as jf
 from jaxfiber.apps._run_result import format_rheology, rheology_summary
@@ -94,6 +94,57 @@ def test_bad_vary_values_name_the_key_and_what_is_valid(tmp_path, capsys, text, 
 def test_a_huge_range_is_not_made_until_read():
     key, values = parse_vary("fiber.youngs_modulus=geomspace(100,1000,100000000)")
     assert len(values) == 100_000_000 and values._values is None and "geomspace(100, 1000, 100000000)" in repr(values)
+
+
+@pytest.mark.parametrize("text", ["100,geomspace(100,1000,100000000)", "geomspace(100,1000,100000000),5,6"])
+def test_a_huge_range_mixed_with_plain_values_is_not_made_until_read(text):
+    key, values = parse_vary(f"fiber.youngs_modulus={text}")
+    assert len(values) == 100_000_000 + text.count(",") - 2 and values._values is None
+    assert all(getattr(piece, "_values", None) is None for piece in values.pieces)
+    assert "geomspace(100, 1000, 100000000)" in repr(values)
+
+
+def test_fit_refuses_learning_rate_nan_naming_the_flag_and_what_is_valid(tmp_path, capsys):
+    """Refused before the target is read or anything compiles (the target file does not even exist)."""
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(toml_of(TINY))
+    out = tmp_path / "fit.h5"
+    argv = ["fit", str(scene), "--target", str(tmp_path / "absent.h5"), "--learning-rate", "nan", "-o", str(out)]
+    assert main(argv) == 2
+    err = _one_line_error(capsys)
+    assert "--learning-rate" in err and "must be a finite number > 0" in err and "got nan" in err, err
+    assert "optimizer's default" in err and not out.exists()
+
+
+def test_a_level_in_the_wrong_case_gets_a_case_hint_naming_the_key_and_file(tmp_path, capsys):
+    scene = tmp_path / "upper.toml"
+    scene.write_text(toml_of(tiny(hydrodynamics={"level": "FTS"})))
+    assert main(["run", str(scene), "-o", str(tmp_path / "x.h5")]) == 2
+    err = _one_line_error(capsys)
+    assert "`hydrodynamics.level` = 'FTS'" in err and "'free_drain', 'ft', 'fts'" in err, err
+    assert err.endswith("Did you mean 'fts'?") and str(scene) in err
+
+
+@pytest.mark.parametrize("scene_arg", [None, "scene file"])
+def test_the_interrupt_hint_names_the_real_scene_and_output(tmp_path, capsys, monkeypatch, scene_arg):
+    """No `SCENE`/`OUT.h5` placeholders: the hint is the command to paste (the default scene needs no name)."""
+    out = tmp_path / "my out.h5"
+    argv = ["run", "-o", str(out)]
+    if scene_arg is not None:
+        scene = tmp_path / "my scene.toml"
+        scene.write_text(toml_of(TINY))
+        argv.insert(1, str(scene))
+
+    def interrupted(scene, output, **kwargs):
+        out.write_bytes(b"")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(jf.apps, "run_scene", interrupted)
+    assert main(argv) == 130
+    err = capsys.readouterr().err.strip()
+    shown = "" if scene_arg is None else f" '{tmp_path / 'my scene.toml'}'"
+    assert err == f"jaxfiber: interrupted; continue with `jaxfiber run{shown} -o '{out}' --resume`", err
+    assert "SCENE" not in err and "OUT.h5" not in err
 
 
 def test_a_shear_run_with_one_saved_state_says_so_not_no_shear(tmp_path):
