@@ -47,6 +47,7 @@ from ._fit_parameters import (
 from ._fit_result import FitResult
 from ._fit_targets import LOSSES, check_loss, target_source
 from ._progress import Progress
+from ._run_guard import check_fit_memory
 
 OPTIMIZERS = tuple(STEPPERS)
 """Names of the fit's optimizers: `"adam"`, `"lbfgs"` (the default, as README.md recommends)."""
@@ -66,6 +67,7 @@ def fit(
     tolerance: float = 1e-6,
     adjoint: str = "recursive_checkpoint",
     progress: bool = True,
+    check_memory: bool = True,
 ) -> FitResult:
     r"""Fit elastic parameters so that the simulated motion matches `target`.
 
@@ -110,6 +112,9 @@ def fit(
         adjoint: `"recursive_checkpoint"` (default), `"direct"` or `"backsolve"`; see `benchmarks/bench_gradient.py`.
         progress: a progress bar on stderr (`jaxfiber.apps._progress.Progress`): iteration, loss, gradient norm,
             values.
+        check_memory: refuse, before the problem is built or anything compiles, a fit of a `Scene` or a
+            `Problem` whose estimated memory exceeds what the machine has available
+            (`jaxfiber.apps._run_guard.check_fit_memory`); False overrides (CLI `--ignore-memory-limit`).
 
     Returns:
         `FitResult`. A simulation that fails during the fit (non-finite loss) stops it with `converged=False`
@@ -119,10 +124,13 @@ def fit(
         ValueError: unknown parameter / loss / optimizer / adjoint, a parameter whose term is absent, a bad
             target (shape, non-finite values, save times), or a simulation that fails at the initial parameters.
         TypeError: `scene_or_builder` is none of the accepted kinds.
+        MemoryError: the estimated memory exceeds the machine's (with `check_memory`).
     """
     started = time.perf_counter()
     names = canonical_parameters(params)
     _check_options(loss, optimizer, adjoint, max_iterations, tolerance, learning_rate)
+    if check_memory:  # the memory guard (_run_guard), before anything is built
+        check_fit_memory(scene_or_builder, adjoint=adjoint)
     setup = _set_up(scene_or_builder, target, names, loss, adjoint)
     lr = learning_rate if learning_rate is not None else default_learning_rate(optimizer)
     traces_before = trace_count()

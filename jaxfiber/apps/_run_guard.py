@@ -1,4 +1,4 @@
-"""Memory guards: estimate what a run or a sweep needs before anything is built or compiled, and refuse what the
+"""Memory guards: estimate what a run, a sweep or a fit needs before anything is built or compiled, and refuse what the
 machine cannot hold (a message with the estimate and the way out), unless the caller overrides it.
 
 The estimate is an upper-bound model, not a measurement. A flexible fiber's right-hand side forms dense matrices
@@ -7,13 +7,19 @@ level the grand-mobility blocks M_uu, M_su, M_ss and M_ss⁻¹M_su. These `_FLOA
 entries per N², two copies for XLA's temporaries) were checked against XLA's compiled memory analysis (README,
 "Output file" and "Accuracy and cost"). The diagnostics of a segment are vmapped over its P + 1 saved states, so
 the peak is about (P + 2) right-hand sides; the trajectory file is built in memory once (its size), and a sweep
-keeps every member's saved states and a little host bookkeeping per member (`_MEMBER_BYTES`).
+keeps every member's saved states and a little host bookkeeping per member (`_MEMBER_BYTES`). A fit's compiled
+loss and gradient through the solve hold about `_FIT_RHS` right-hand sides (a step's stages and their
+residuals for the backward pass) and the adjoint's checkpoints of the state (`_FIT_BYTES_PER_BEAD`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+
+from ..hydro import ForceTorque, ForceTorqueStresslet, FreeDrain
+from ..integrate import Problem
+from ..scene import Scene
 
 _FLOATS_PER_N2 = {"free_drain": 2 * 64, "ft": 2 * 100, "fts": 2 * 190}
 """Dense float64 entries per N² of one right-hand side evaluation, by hydrodynamics level (×2: temporaries)."""
@@ -23,6 +29,14 @@ _BASE_BYTES = 400e6
 """JAX, XLA and the compiled programs."""
 _MEMBER_BYTES = 60e3
 """Host bookkeeping per sweep member (its scene, problem and status)."""
+_FIT_RHS = {"recursive_checkpoint": 2, "backsolve": 2, "direct": 260}
+"""Right-hand sides' worth of dense matrices (in the units of `_FLOATS_PER_N2`) a fit's loss and gradient hold, by
+adjoint: about twice what XLA plans (its temporaries, FTS, tsit5, the default max_steps, N = 20 and 40): 2.9 kB·N²
+with recursive_checkpoint (backsolve about the same: README, adjoints), 393 kB·N² with direct (it stores the
+steps); at free drain recursive_checkpoint plans 0.24 kB·N²."""
+_FIT_BYTES_PER_BEAD = {"recursive_checkpoint": 150e3, "backsolve": 150e3, "direct": 1.4e6}
+"""The adjoint's checkpoints and stored steps of the state, per bead, by adjoint (twice the 74 kB and 0.69 MB
+measured with them)."""
 
 
 def available_memory() -> float:
@@ -111,4 +125,54 @@ def check_sweep_memory(scene, vary, *, zip: bool, chunk_size, flag: str) -> None
         f"This sweep of {members:,} members, {chunk:,} per chunk, needs about {_gb(need)} of memory "
         f"({_gb(keep)} to keep the members, {_gb(chunk * one['solver'])} for a chunk); the machine has "
         f"{_gb(have)} available. Use fewer values (members), a smaller --chunk-size, or override with {flag}."
+    )
+
+
+_LEVEL_NAMES = {FreeDrain: "free_drain", ForceTorque: "ft", ForceTorqueStresslet: "fts"}
+
+
+def fit_memory(n_beads: int, level: str, adjoint: str) -> dict:
+    """Estimated bytes of a fit's compiled loss and gradient: `{"solver", "total"}` (see the module docstring)."""
+    n = float(n_beads)
+    solver = _FIT_RHS.get(adjoint, max(_FIT_RHS.values())) * _FLOATS_PER_N2[level] * n * n * 8
+    states = _FIT_BYTES_PER_BEAD.get(adjoint, max(_FIT_BYTES_PER_BEAD.values())) * n
+    return {"solver": solver, "total": _BASE_BYTES + solver + states}
+
+
+def _fit_size(scene_or_problem) -> tuple[int, str] | None:
+    """`(n_beads, level)` of a `Scene` (from its keys, before it is built) or a `Problem` (its model and state);
+    None for anything else (a builder would have to run first)."""
+    if isinstance(scene_or_problem, Scene):
+        return int(scene_or_problem["fiber.n_beads"]), scene_or_problem["hydrodynamics.level"]
+    if isinstance(scene_or_problem, Problem):
+        level = _LEVEL_NAMES.get(type(getattr(scene_or_problem.model, "hydrodynamics", None)))
+        positions = getattr(scene_or_problem.y0, "positions", None)
+        if level is not None and positions is not None:
+            return int(positions.shape[0]), level
+    return None
+
+
+def check_fit_memory(scene_or_problem, *, adjoint: str, flag: str = "--ignore-memory-limit (check_memory=False)"):
+    """Refuse a fit whose estimated memory (`fit_memory`) exceeds what the machine has (`available_memory`),
+    before its problem is built or anything compiles. A `Scene` or a `Problem` is estimated; a builder is not.
+
+    Raises:
+        MemoryError: with the estimate, what dominates it and the way out.
+    """
+    size = _fit_size(scene_or_problem)
+    if size is None:
+        return
+    n, level = size
+    need, have = fit_memory(n, level, adjoint), available_memory()
+    if need["total"] <= have:
+        return
+    ways = ["fewer beads"]
+    if level != "free_drain":
+        ways.append("a cheaper level (free_drain < ft < fts)")
+    if adjoint != "recursive_checkpoint":
+        ways.append("the recursive_checkpoint adjoint (--adjoint)")
+    raise MemoryError(
+        f"This fit needs about {_gb(need['total'])} of memory (the gradient through the solve holds dense {level} "
+        f"mobility and non-slip matrices at N = {n}: {_gb(need['solver'])}, growing as N², with the {adjoint} "
+        f"adjoint); the machine has {_gb(have)} available. Use {', '.join(ways)}, or override with {flag}."
     )

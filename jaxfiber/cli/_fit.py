@@ -68,6 +68,11 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", default="fit.h5", help="HDF5 file for the fit history (default: fit.h5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument(
+        "--ignore-memory-limit",
+        action="store_true",
+        help="fit even when the estimated memory of the gradient through the solve exceeds what the machine has",
+    )
 
 
 def handle(args) -> int:
@@ -94,6 +99,7 @@ def handle(args) -> int:
         tolerance=args.tolerance,
         adjoint=args.adjoint,
         progress=not args.quiet,
+        check_memory=not args.ignore_memory_limit,
     )
     result.save(args.output, force=True)
     if not args.quiet:
