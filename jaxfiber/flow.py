@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._misc import float_dtype, is_concrete
+from ._misc import check_value, float_dtype, is_concrete
 
 _TRACE_RTOL = 1e-10
 
@@ -37,7 +37,7 @@ class LinearFlow(eqx.Module):
             if not np.all(np.isfinite(Ln)):
                 raise ValueError(f"`velocity_gradient` must be finite, got {Ln.tolist()}.")
             scale = max(float(np.abs(Ln).max()), 1e-300)
-            rtol = max(_TRACE_RTOL, 30 * float(jnp.finfo(dtype).eps))  # round-off of the dtype
+            rtol = _trace_rtol(dtype)
             if abs(np.trace(Ln)) > rtol * scale * 3 + 1e-300:
                 raise ValueError(
                     f"`velocity_gradient` must be traceless (incompressible flow), got trace "
@@ -95,10 +95,37 @@ def quiescent(dtype=None) -> LinearFlow:
     return LinearFlow(jnp.zeros((3, 3), dtype))
 
 
+def _trace_rtol(dtype) -> float:
+    return max(_TRACE_RTOL, 30 * float(jnp.finfo(dtype).eps))  # round-off of the dtype
+
+
+def checked_flow(flow: LinearFlow) -> LinearFlow:
+    """`flow` with its velocity gradient checked finite and traceless at run time when it is traced.
+
+    A concrete gradient was checked by `LinearFlow` (a `ValueError` with its values). A traced one (a gradient
+    passed into `jit`, `vmap` or `grad`) gets the same check as an `eqx.error_if` on the returned flow's gradient,
+    so that a compiled call cannot return numbers for a compressible flow. Public entry points call this once on
+    what the user gave; `LinearFlow` itself does not, since the library builds flows inside every traced step.
+    """
+    L = flow.velocity_gradient
+    if is_concrete(L):
+        return flow
+    rtol = _trace_rtol(L.dtype)
+
+    def bad(m):
+        return ~jnp.all(jnp.isfinite(m)) | (jnp.abs(jnp.trace(m)) > rtol * jnp.max(jnp.abs(m)) * 3)
+
+    message = (
+        "`velocity_gradient` must be finite and traceless (incompressible flow); subtract trace/3 from the diagonal."
+    )
+    return LinearFlow(check_value(L, bad, message), dtype=L.dtype)
+
+
 def as_flow(velocity_gradient, dtype) -> LinearFlow:
-    """Accept a `LinearFlow`, a `(3, 3)` velocity gradient or `None` (quiescent)."""
+    """Accept a `LinearFlow`, a `(3, 3)` velocity gradient (1/time) or `None` (quiescent), checked finite and
+    traceless: a `ValueError` for concrete values, a run-time error (`checked_flow`) for traced ones."""
     if velocity_gradient is None:
         return quiescent(dtype)
     if isinstance(velocity_gradient, LinearFlow):
-        return LinearFlow(velocity_gradient.velocity_gradient, dtype=dtype)
-    return LinearFlow(velocity_gradient, dtype=dtype)
+        velocity_gradient = velocity_gradient.velocity_gradient
+    return checked_flow(LinearFlow(velocity_gradient, dtype=dtype))

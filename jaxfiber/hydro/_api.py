@@ -90,7 +90,9 @@ def solve_mobility(
         $u^\infty(x_i)$ and $\Omega^\infty$) and `.stresslets` `(N, 3, 3)` (hydrodynamic, force·length; one sphere in
         pure strain carries $+(20/3)\pi\eta a^3 E$; zero at the FT level). Dtype follows `positions`.
 
-    Works under `jit`, `vmap` and `grad` (with respect to positions and parameters).
+    Works under `jit`, `vmap` and `grad` (with respect to positions and parameters). Bad values raise a
+    `ValueError` when concrete and, when traced, a run-time error (`eqx.error_if`) with the same meaning: a
+    velocity gradient with a trace under `jax.jit` is refused, not solved.
     """
     x, a, eta, flow, level = _canonical(positions, bead_radius, viscosity, velocity_gradient, hydrodynamics)
     n = x.shape[0]

@@ -156,3 +156,58 @@ def test_non_positive_radius_under_jit_raises_at_run_time():
     assert np.all(np.isfinite(f(jnp.asarray(1.0))))
     with pytest.raises(eqx.EquinoxRuntimeError, match="`bead_radius` must be finite and > 0"):
         jax.block_until_ready(f(jnp.asarray(-1.0)))
+
+
+SHEAR = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+FD_STEP = 1e-6  # central differences in float64: error ~ h² · |f'''| + eps/h ~ 1e-10
+FD_RTOL = 1e-7
+
+
+def _velocity_of_gradient(call, level="fts"):
+    """The entry point's velocity output as a function of the velocity gradient alone."""
+    if call == "solve_mobility":
+        return lambda grad_u: _solve(forces=np.ones((5, 3)), velocity_gradient=grad_u, hydrodynamics=level).velocities
+    return lambda grad_u: _rigid(velocity_gradient=grad_u, hydrodynamics=level).velocity
+
+
+@entry
+@pytest.mark.parametrize(
+    "grad_u",
+    (np.diag([1.0, 0.5, 0.0]), np.array([[0.0, np.nan, 0], [0, 0, 0], [0, 0, 0]])),
+    ids=("trace", "nan"),
+)
+def test_bad_velocity_gradient_under_jit_raises_at_run_time(call, grad_u):
+    """A traced velocity gradient is checked by `eqx.error_if` at the entry point: under `jax.jit` too (an
+    XlaRuntimeError carrying the message), not finite numbers for a compressible flow; a good one passes through
+    the same compiled function."""
+    velocity = _velocity_of_gradient(call, level="free_drain")
+    message = r"`velocity_gradient` must be finite and traceless \(incompressible flow\); subtract trace/3"
+    with pytest.raises(eqx.EquinoxRuntimeError, match=message):
+        jax.block_until_ready(eqx.filter_jit(velocity)(jnp.asarray(grad_u)))
+    compiled = jax.jit(velocity)
+    with pytest.raises(Exception, match=message):
+        jax.block_until_ready(compiled(jnp.asarray(grad_u)))
+    np.testing.assert_allclose(compiled(jnp.asarray(SHEAR)), velocity(SHEAR), rtol=1e-13, atol=1e-15)
+
+
+@entry
+def test_eager_velocity_gradient_check_still_names_the_trace_and_the_way_out(call):
+    with pytest.raises(ValueError, match=r"must be traceless .*got trace 1\.5 .*subtract trace/3 from the diagonal"):
+        _velocity_of_gradient(call)(np.diag([1.0, 0.5, 0.0]))
+
+
+@entry
+def test_grad_and_vmap_over_a_good_velocity_gradient_still_work(call):
+    """The run-time check leaves derivatives alone: `jax.grad` w.r.t. L equals central differences along a
+    traceless direction (FTS, where L reaches the stresslets), and `jax.vmap` over gradients equals a loop."""
+    velocity = _velocity_of_gradient(call)
+    weights = np.random.default_rng(13).normal(size=np.shape(velocity(SHEAR)))
+    scalar = lambda grad_u: jnp.sum(jnp.asarray(weights) * velocity(grad_u))
+    grad = jax.jit(jax.grad(scalar))(jnp.asarray(SHEAR))
+    direction = np.array([[0.3, -0.7, 0.2], [0.5, -0.1, 0.4], [-0.6, 0.8, -0.2]])  # trace 0
+    fd = (scalar(SHEAR + FD_STEP * direction) - scalar(SHEAR - FD_STEP * direction)) / (2 * FD_STEP)
+    assert float(jnp.sum(grad * direction)) == pytest.approx(float(fd), rel=FD_RTOL)
+    batch = np.stack([SHEAR, 2.0 * SHEAR.T, np.diag([1.0, -1.0, 0.0])])
+    np.testing.assert_allclose(
+        jax.vmap(velocity)(jnp.asarray(batch)), np.stack([velocity(b) for b in batch]), rtol=1e-12, atol=1e-14
+    )
