@@ -1,8 +1,10 @@
-r"""Fitting elastic parameters to observed fiber motion, by gradients through the whole diffrax solve: `fit`.
+r"""Fitting elastic parameters and load magnitudes to observed fiber motion, by gradients through the whole diffrax
+solve: `fit`.
 
 A fit chooses some of the stiffnesses $k_s$ (force/length), $k_b$, $k_t$ (force·length), or the moduli $E$, $G$
 (force/length²), which set them through the PSM relations (`jaxfiber.dynamics.psm_stiffness`; docs/physics.md §1.2),
-so that a simulated shape measure matches a target. Parameters are optimised in log space ($\theta = \log p$:
+and the factor $s_F$ on the loads on chosen beads (`load_scale`, dimensionless), so that a simulated shape measure
+matches a target. Parameters are optimised in log space ($\theta = \log p$:
 positive, scale free); gradients come from `jax.value_and_grad` of the loss through `simulate`.
 
 The pieces, one module each: `_fit_targets` (losses' measures, reading and checking targets),
@@ -38,10 +40,12 @@ from ._fit_parameters import (
     canonical_parameters,
     check_scalar_stiffness,
     elastic_terms,
+    fitted_load_scale,
     fitted_scene,
     fitted_stiffness,
     fitted_values,
     parameter_map,
+    with_load_scale,
     with_stiffness,
 )
 from ._fit_result import FitResult
@@ -69,7 +73,7 @@ def fit(
     progress: bool = True,
     check_memory: bool = True,
 ) -> FitResult:
-    r"""Fit elastic parameters so that the simulated motion matches `target`.
+    r"""Fit elastic parameters (and the magnitude of the loads) so that the simulated motion matches `target`.
 
     **Losses** (dimensionless; $a$ = bead radius (length); positions and $R$ in length, the curvature $\kappa$ of
     the interior beads in 1/length; the mean runs over every saved time and, for positions, every bead and
@@ -86,8 +90,9 @@ def fit(
     positions fit at a loss of about $(\sigma/a)^2$, not at zero: `FitResult.final_loss` reports what was reached.
 
     **Compilation.** The objective (loss and gradient with respect to the log-stiffness of every elastic term
-    present) is one compiled program shared by every fit of the same model structure, loss, target shape and
-    integrator settings, whatever parameters are fitted; so is each optimizer step (`jaxfiber.apps._fit_objective`).
+    present, and the log load scale when the model has loads) is one compiled program shared by every fit of the
+    same model structure, loss, target shape and integrator settings, whatever parameters are fitted; so is each
+    optimizer step (`jaxfiber.apps._fit_objective`).
     `FitResult.n_traces` counts their traces during the fit.
 
     Args:
@@ -96,9 +101,10 @@ def fit(
         target: what to match: an HDF5 file of `jaxfiber run` (datasets `time`, `positions`), a dict (`"positions"`
             or the measure, optional `"time"` in time units), or an array (positions `(n_save, N, 3)`, a final
             shape `(N, 3)`, or a measure series `(n_save,)`). Its save times must be the simulation's.
-        params: names of `jaxfiber.dynamics._parameters.PARAMETERS` (aliases `k_s`, `k_b`, `k_t`, `E`, `G`; or
-            "k_b,k_t"). The moduli set the stiffnesses through the PSM relations (`youngs_modulus` sets $k_s$ and
-            $k_b$).
+        params: names of `jaxfiber.dynamics._parameters.PARAMETERS` (aliases `k_s`, `k_b`, `k_t`, `E`, `G`,
+            `s_F`; or "k_b,k_t"). The moduli set the stiffnesses through the PSM relations (`youngs_modulus` sets
+            $k_s$ and $k_b$). `load_scale` (dimensionless, starting at 1) multiplies every force and torque of the
+            loads on chosen beads (`[loads]`); the fitted scene holds the scaled `loads.force` and `loads.torque`.
         loss: one of `LOSSES` (table above).
         optimizer: `"lbfgs"` (default, as README.md recommends: `optax.lbfgs` with its zoom line search;
             `learning_rate` None lets the line search choose the step) or `"adam"` (`optax.adam`, default learning
@@ -121,7 +127,7 @@ def fit(
         and the last good parameters.
 
     Raises:
-        ValueError: unknown parameter / loss / optimizer / adjoint, a parameter whose term is absent, a bad
+        ValueError: unknown parameter / loss / optimizer / adjoint, a parameter whose term (or loads) is absent, a bad
             target (shape, non-finite values, save times), or a simulation that fails at the initial parameters.
         TypeError: `scene_or_builder` is none of the accepted kinds.
         MemoryError: the estimated memory exceeds the machine's (with `check_memory`).
@@ -176,7 +182,8 @@ def _check_options(loss: str, optimizer: str, adjoint: str, max_iterations: int,
 
 @dataclasses.dataclass(frozen=True)
 class _Setup:
-    """What a fit works on: the objective, the scene (or None), the parameters and their map to log-stiffnesses."""
+    """What a fit works on: the objective, the scene (or None), the parameters and their map to the model's
+    log-parameters."""
 
     names: tuple
     objective: FitObjective
@@ -264,6 +271,7 @@ def _package(setup: _Setup, history: _History, settings: dict, adjoint: str, n_t
     theta = history.thetas[-1]
     values = fitted_values(setup.names, theta)
     stiffness = fitted_stiffness(theta, setup.matrix, setup.offset, model, setup.term_index)
+    load_scale = fitted_load_scale(theta, setup.matrix, setup.offset, model)
     a = float(model.bead_radius)
     final_loss = history.losses[-1]
     return FitResult(
@@ -278,8 +286,8 @@ def _package(setup: _Setup, history: _History, settings: dict, adjoint: str, n_t
         converged=history.converged,
         status=history.status,
         iterations=len(history.losses) - 1,
-        scene=fitted_scene(setup.scene, values, stiffness) if setup.scene is not None else None,
-        model=with_stiffness(model, setup.term_index, stiffness),
+        scene=fitted_scene(setup.scene, values, stiffness, load_scale) if setup.scene is not None else None,
+        model=with_load_scale(with_stiffness(model, setup.term_index, stiffness), load_scale),
         adjoint=adjoint,
         n_traces=n_traces,
         wall_time=time.perf_counter() - started,
@@ -302,18 +310,20 @@ def trajectory_loss(
     adjoint: str = "recursive_checkpoint",
 ):
     """The fit's objective, for checks and custom optimizers: the loss and its gradient with respect to the
-    log-stiffness of every elastic term present, in the order stretch, bend, twist.
+    log-stiffness of every elastic term present, in the order stretch, bend, twist, then (if the model has loads on
+    chosen beads) the log of the factor on the loads.
 
     Args:
         scene_or_builder: as for `fit`.
         target: as for `fit`.
-        log_stiffness: `(n_terms,)` log of the stiffnesses (force/length, force·length); default: the model's.
+        log_stiffness: `(n_terms,)` log of the stiffnesses (force/length, force·length), then the log load scale
+            (0: the loads as given); default: the model's.
         loss: as for `fit`.
         adjoint: as for `fit`.
 
     Returns:
-        `(loss, grad, names)`: the dimensionless loss, its gradient `(n_terms,)` (per unit log-stiffness), and the
-        term names.
+        `(loss, grad, names)`: the dimensionless loss, its gradient `(n_terms,)` (per unit log-parameter), and the
+        term names (`"loads"` last for the load scale).
     """
     problem = FitObjective.create(scene_or_builder, target, loss=loss, adjoint=adjoint)
     if log_stiffness is None:

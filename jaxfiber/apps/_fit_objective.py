@@ -1,13 +1,15 @@
 r"""The fit's objective and its optimizer steps: compiled programs shared by every fit of one model structure.
 
 `FitObjective` holds everything the loss needs (model, initial state, save times, target measure; loss, adjoint and
-integrator settings as static configuration). Its loss is a function of the log-stiffness $\log k$ of every
-elastic term present (stretch, bend, twist; $k$ in force/length or force·length); the model's stiffness leaves are
-replaced with `eqx.tree_at` (the tree's structure never changes), so one compiled program serves every iterate.
+integrator settings as static configuration). Its loss is a function of the model's log-parameters $\log k$: the
+log-stiffness of every elastic term present (stretch, bend, twist; $k$ in force/length or force·length), then, if
+the model has loads on chosen beads, the log of the factor $s_F$ on them (dimensionless); the model's stiffness
+and load leaves are replaced with `eqx.tree_at` (the tree's structure never changes), so one compiled program
+serves every iterate.
 
 The module-level programs, compiled once per (model structure, loss, target shape, integrator settings):
 
-* `objective(log_k, objective)`: the dimensionless loss and its gradient with respect to `log_k`, by
+* `objective(log_k, objective)`: the dimensionless loss and its gradient with respect to `log_k` (all rows), by
   `jax.value_and_grad` through `simulate`;
 * `adam_step`: one `optax.adam` update (a tiny program);
 * `lbfgs_step`: one `optax.lbfgs` update with its zoom line search, which evaluates the loss inside the program.
@@ -33,7 +35,7 @@ import optax
 from ..dynamics._flexible import FlexibleFiber
 from ..integrate import Problem, simulate
 from ..scene import Scene, build
-from ._fit_parameters import elastic_terms
+from ._fit_parameters import elastic_terms, model_rows, with_load_scale
 from ._fit_targets import loss_scale, prepare_target, shape_measure
 
 ACCEPTED = "a Scene, a Problem (as `jaxfiber.scene.build` returns), or a callable returning either"
@@ -64,11 +66,12 @@ def resolve_problem(scene_or_problem) -> tuple[Problem, Scene | None]:
 
 
 class FitObjective(eqx.Module):
-    """The fit's loss as a function of the log-stiffness of every elastic term present (arrays traced, settings
-    static and hashable). Make one with `FitObjective.create`.
+    """The fit's loss as a function of the model's log-parameters (`terms`: each elastic term's log-stiffness, then
+    the log load scale if the model has loads; arrays traced, settings static and hashable). Make one with
+    `FitObjective.create`.
 
     Attributes:
-        model: the `FlexibleFiber` (its stiffnesses are replaced at every evaluation).
+        model: the `FlexibleFiber` (its stiffnesses and loads are replaced at every evaluation).
         y0: the initial `FiberState`.
         save_times: `(n_save,)` save times (time units).
         target: the target measure (see `jaxfiber.apps._fit_targets.shape_measure` for its shape and unit).
@@ -104,20 +107,27 @@ class FitObjective(eqx.Module):
 
     @property
     def terms(self) -> tuple[str, ...]:
-        """Names of the elastic terms, in `log_k` order (of `"stretch"`, `"bend"`, `"twist"`)."""
-        return tuple(self.model.energies[i].name for i in self.term_indices)
+        """Names of the rows of `log_k`: the elastic terms (of `"stretch"`, `"bend"`, `"twist"`), then `"loads"` if
+        the model has loads on chosen beads."""
+        return model_rows(self.model)
 
     def log_stiffness(self) -> np.ndarray:
-        """The model's own log-stiffnesses `(n_terms,)` (log of force/length or force·length)."""
-        return np.log([float(self.model.energies[i].stiffness) for i in self.term_indices])
+        """The model's own log-parameters `(n_rows,)`: log of each stiffness (force/length or force·length), then
+        0 for the loads (the factor 1 on them as the model holds them)."""
+        log_k = np.log([float(self.model.energies[i].stiffness) for i in self.term_indices])
+        return np.concatenate([log_k, np.zeros(len(self.terms) - len(log_k))])
 
     def with_log_stiffness(self, log_k):
-        """The model with each elastic term's stiffness set to exp(log_k) (leaves replaced, tree unchanged)."""
+        """The model with each elastic term's stiffness set to exp(log_k) and its loads multiplied by exp of the last
+        row if it has loads (leaves replaced, tree unchanged)."""
         where = lambda m: tuple(m.energies[i].stiffness for i in self.term_indices)
         values = tuple(
             jnp.exp(log_k[j]).astype(self.model.energies[i].stiffness.dtype) for j, i in enumerate(self.term_indices)
         )
-        return eqx.tree_at(where, self.model, values)
+        model = eqx.tree_at(where, self.model, values) if self.term_indices else self.model
+        if self.model.loads is not None:
+            model = with_load_scale(model, jnp.exp(log_k[len(self.term_indices)]))
+        return model
 
     def loss_value(self, log_k):
         """The dimensionless loss (mean squared residual of the measure, bead radius as the length unit)."""
@@ -132,7 +142,7 @@ class FitObjective(eqx.Module):
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)
 def objective(log_k, problem: FitObjective):
-    """(loss, d loss / d log_k) for the log-stiffness of every elastic term (dimensionless; per unit log k)."""
+    """(loss, d loss / d log_k) for the model's log-parameters (`FitObjective.terms`; dimensionless, per unit log)."""
     return jax.value_and_grad(problem.loss_value)(log_k)
 
 

@@ -1,10 +1,13 @@
-r"""Fitted parameters: their names, the map from them to the elastic terms' log-stiffnesses, and back to a scene.
+r"""Fitted parameters: their names, the map from them to the model's log-parameters, and back to a scene.
 
 A fit optimises $\theta = \log p$ for its parameters $p$ (stiffnesses in force/length or force·length, moduli in
-force/length²). Each elastic term's log-stiffness is affine in $\theta$: $\log k = \text{offset} + M\theta$, with
-$M$ a 0/1 matrix and the offset either the term's fixed $\log k$ (no fitted parameter sets it) or
-$\log c(a)$, the PSM factor of `jaxfiber.dynamics.PSM_FACTORS` ($k = c(a)\,E$ or $c(a)\,G$; docs/physics.md §1.2).
-The table of parameters (units, aliases, scene keys) is `jaxfiber.dynamics._parameters`. Host-side NumPy.
+force/length², the load scale $s_F$ dimensionless). The model's log-parameters are one row per elastic term
+present, its log-stiffness, then, when the model has loads on chosen beads, one row `"loads"`, $\log s_F$ (the
+factor on the loads as the model holds them). Each row is affine in $\theta$: $\log k = \text{offset} + M\theta$,
+with $M$ a 0/1 matrix and the offset either the row's fixed value (no fitted parameter sets it: the term's $\log k$,
+or $\log 1 = 0$ for the loads) or $\log c(a)$, the PSM factor of `jaxfiber.dynamics.PSM_FACTORS`
+($k = c(a)\,E$ or $c(a)\,G$; docs/physics.md §1.2). The table of parameters (units, aliases, scene keys) is
+`jaxfiber.dynamics._parameters`. Host-side NumPy.
 """
 
 from __future__ import annotations
@@ -21,15 +24,19 @@ from ..dynamics._parameters import (
     ALIASES,
     EFFECT_KEY,
     ELASTIC_TERMS,
+    LOAD_KEYS,
+    LOAD_PARAMETER,
+    LOAD_TERM,
     MODULUS_TERMS,
     PARAMETERS,
     STIFFNESS_KEY,
     STIFFNESS_TERM,
 )
 
-N_SLOTS = 3
-"""Length of the optimised vector $\\theta$: fitted log-parameters first, the rest held at 0 with zero gradient, so
-every parameter subset of one model structure shares one compiled optimizer step."""
+N_SLOTS = 4
+"""Length of the optimised vector $\\theta$ (at most k_s, k_b, k_t and the load scale at once): fitted log-parameters
+first, the rest held at 0 with zero gradient, so every parameter subset of one model structure shares one compiled
+optimizer step."""
 
 _CLASHES = (
     ("youngs_modulus", "stretch_stiffness"),
@@ -57,7 +64,7 @@ def canonical_parameters(params) -> tuple[str, ...]:
             allowed = list(PARAMETERS) + list(ALIASES)
             raise ValueError(
                 f"Unknown fit parameter {p!r}; choose from {', '.join(PARAMETERS)} "
-                f"(or k_s, k_b, k_t, E, G).{nearest(p, allowed)}"
+                f"(or k_s, k_b, k_t, E, G, s_F).{nearest(p, allowed)}"
             )
         if name in names:
             raise ValueError(f"Fit parameter {name!r} is given twice.")
@@ -76,6 +83,12 @@ def elastic_terms(model) -> dict[str, int]:
     return {t: index[t] for t in ELASTIC_TERMS if t in index}
 
 
+def model_rows(model) -> tuple[str, ...]:
+    """Names of the model's log-parameters, in the order of the fit's objective: the elastic terms present (of
+    `ELASTIC_TERMS`), then `"loads"` if the model has loads on chosen beads."""
+    return tuple(elastic_terms(model)) + ((LOAD_TERM,) if model.loads is not None else ())
+
+
 def check_scalar_stiffness(model, term_index: dict[str, int]) -> None:
     """Raise `ValueError` if an elastic term has a per-bond stiffness (fits need one scalar per term)."""
     for t, i in term_index.items():
@@ -85,28 +98,35 @@ def check_scalar_stiffness(model, term_index: dict[str, int]) -> None:
 
 
 def parameter_map(names, model, scene, term_index):
-    """Initial values (physical units), and the affine map log_k = offset + matrix @ theta.
+    """Initial values (physical units), and the affine map from theta to the model's log-parameters
+    (`model_rows`): log-stiffness of each elastic term, then the log load scale if the model has loads.
 
     Returns:
-        `(initial, matrix, offset)`: `{name: value}`, `(n_terms, N_SLOTS)` and `(n_terms,)` NumPy arrays.
+        `(initial, matrix, offset)`: `{name: value}`, `(n_rows, N_SLOTS)` and `(n_rows,)` NumPy arrays.
 
     Raises:
-        ValueError: a parameter whose elastic term is absent from the model.
+        ValueError: a parameter whose elastic term, or whose loads, the model lacks.
     """
     a = float(model.bead_radius)
-    terms = list(term_index)
+    rows = list(model_rows(model))
     stiffness = {t: float(model.energies[i].stiffness) for t, i in term_index.items()}
-    matrix = np.zeros((len(terms), N_SLOTS))
-    offset = np.array([math.log(stiffness[t]) for t in terms])
+    matrix = np.zeros((len(rows), N_SLOTS))
+    offset = np.array([math.log(stiffness[t]) if t in stiffness else 0.0 for t in rows])
     initial = {}
     factors = {term: factor(a) for term, factor in PSM_FACTORS.items()}
     for j, name in enumerate(names):
+        if name == LOAD_PARAMETER:
+            if LOAD_TERM not in rows:
+                raise ValueError(_missing_loads(scene))
+            matrix[rows.index(LOAD_TERM), j] = 1.0
+            initial[name] = 1.0  # the loads as the scene (or model) gives them
+            continue
         if name in STIFFNESS_TERM:
             t = STIFFNESS_TERM[name]
             if t not in term_index:
                 raise ValueError(_missing_term(name, t, scene))
-            matrix[terms.index(t), j] = 1.0
-            offset[terms.index(t)] = 0.0
+            matrix[rows.index(t), j] = 1.0
+            offset[rows.index(t)] = 0.0
             initial[name] = stiffness[t]
             continue
         present = [t for t in MODULUS_TERMS[name] if t in term_index]
@@ -114,8 +134,8 @@ def parameter_map(names, model, scene, term_index):
             raise ValueError(_missing_term(name, MODULUS_TERMS[name][0], scene))
         initial[name] = _initial_modulus(name, scene, stiffness, present, factors)
         for t in present:
-            matrix[terms.index(t), j] = 1.0
-            offset[terms.index(t)] = math.log(factors[t])
+            matrix[rows.index(t), j] = 1.0
+            offset[rows.index(t)] = math.log(factors[t])
     return initial, matrix, offset
 
 
@@ -135,6 +155,14 @@ def _missing_term(name, term, scene) -> str:
     return f"`{name}` cannot be fitted: the model has no {term} term (built with that stiffness None)."
 
 
+def _missing_loads(scene) -> str:
+    where = "the scene has no [loads]" if scene is not None else "the model has no loads (`loads=None`)"
+    return (
+        f"`{LOAD_PARAMETER}` cannot be fitted: {where}; give loads.beads with loads.force or loads.torque "
+        "(`jaxfiber.energy.bead_loads` for a model)."
+    )
+
+
 def fitted_values(names, theta) -> dict[str, float]:
     """`{name: exp(theta_j)}`: the physical values (see `PARAMETERS` for units) of fitted log-parameters `theta`."""
     return {n: float(np.exp(theta[j])) for j, n in enumerate(names)}
@@ -152,6 +180,22 @@ def fitted_stiffness(theta, matrix, offset, model, term_index) -> dict[str, floa
     }
 
 
+def fitted_load_scale(theta, matrix, offset, model) -> float | None:
+    """The load scale $s_F$ (dimensionless) at fitted log-parameters `theta` `(p,)`: 1 when it is not fitted,
+    `None` when the model has no loads."""
+    if model.loads is None:
+        return None
+    return float(np.exp(offset[-1] + matrix[-1, : len(theta)] @ theta))
+
+
+def with_load_scale(model, scale):
+    """The model with its loads on chosen beads multiplied by `scale` (dimensionless; `BeadLoads.scaled`); the model
+    itself if it has none."""
+    if model.loads is None:
+        return model
+    return eqx.tree_at(lambda m: m.loads, model, model.loads.scaled(scale))
+
+
 def with_stiffness(model, term_index, stiffness: dict[str, float]):
     """The model with each elastic term's stiffness (force/length or force·length) replaced (`eqx.tree_at`)."""
     indices = tuple(term_index.values())
@@ -162,20 +206,32 @@ def with_stiffness(model, term_index, stiffness: dict[str, float]):
     )
 
 
-def fitted_scene(scene, values: dict, stiffness: dict):
+def fitted_scene(scene, values: dict, stiffness: dict, load_scale: float | None = None):
     """The scene with the fitted values, keeping the scene's way of giving elasticity where it can.
 
     Args:
         scene: the scene the fit started from.
         values: the fitted parameters (physical units, see `PARAMETERS`).
         stiffness: every elastic term's stiffness at them (force/length or force·length).
+        load_scale: the fitted load scale (dimensionless): `loads.force` and `loads.torque` are multiplied by it;
+            `None` or 1 leaves them.
     """
+    changes = _elastic_changes(scene, values, stiffness)
+    if load_scale is not None and LOAD_PARAMETER in values:
+        for key in LOAD_KEYS:
+            if scene[key] is not None:
+                changes[key] = tuple(tuple(float(v) * load_scale for v in row) for row in scene[key])
+    return scene.replace(**changes)
+
+
+def _elastic_changes(scene, values: dict, stiffness: dict) -> dict:
+    """The scene keys that carry the fitted elasticity."""
     moduli = scene["fiber.youngs_modulus"] is not None
     fits_moduli = any(n in values for n in MODULUS_TERMS)
     fits_stiff = any(n in values for n in STIFFNESS_TERM)
     if moduli and not fits_stiff:
-        changes = {PARAMETERS[n][2]: float(values[n]) for n in MODULUS_TERMS if n in values}
-    elif fits_moduli and not fits_stiff and "youngs_modulus" in values:
+        return {PARAMETERS[n][2]: float(values[n]) for n in MODULUS_TERMS if n in values}
+    if fits_moduli and not fits_stiff and "youngs_modulus" in values:
         # a stiffness scene fitted by E: write it as moduli, G from k_t so the torsion is unchanged
         changes = {STIFFNESS_KEY[t]: None for t in ELASTIC_TERMS}
         changes["fiber.youngs_modulus"] = float(values["youngs_modulus"])
@@ -184,7 +240,8 @@ def fitted_scene(scene, values: dict, stiffness: dict):
         elif "twist" in stiffness:
             twist_factor = PSM_FACTORS["twist"](scene["fiber.bead_radius"])
             changes["fiber.shear_modulus"] = float(stiffness["twist"] / twist_factor)
-    else:  # stiffness form: every stiffness of the fitted model written out
-        changes = {"fiber.youngs_modulus": None, "fiber.shear_modulus": None}
-        changes.update({STIFFNESS_KEY[t]: float(k) for t, k in stiffness.items()})
-    return scene.replace(**changes)
+        return changes
+    # stiffness form: every stiffness of the fitted model written out
+    changes = {"fiber.youngs_modulus": None, "fiber.shear_modulus": None}
+    changes.update({STIFFNESS_KEY[t]: float(k) for t, k in stiffness.items()})
+    return changes

@@ -1,4 +1,5 @@
-"""`jaxfiber fit`: fit stiffnesses or moduli of a scene to a target trajectory (the application is `jaxfiber.apps.fit`).
+"""`jaxfiber fit`: fit stiffnesses, moduli or the load magnitude of a scene to a target trajectory (the application is
+`jaxfiber.apps.fit`).
 
     jaxfiber fit SCENE --target TARGET.h5 [--params k_b,k_t] [--loss positions] [--optimizer lbfgs] ... -o FIT.h5
 
@@ -18,8 +19,9 @@ def add_parser(sub) -> None:
     """Add the `fit` subcommand to an `argparse` subparsers object."""
     p = sub.add_parser(
         "fit",
-        help="fit stiffnesses or moduli of a scene to a target trajectory",
-        description="Fit elastic parameters of a scene so that its simulation matches a target trajectory, by "
+        help="fit stiffnesses, moduli or the load magnitude of a scene to a target trajectory",
+        description="Fit elastic parameters (and the magnitude of the scene's [loads]) of a scene so that its "
+        "simulation matches a target trajectory, by "
         "gradients through the whole solve (optimised in log space, from the scene's values).",
     )
     p.add_argument("scene", help="scene TOML file or bundled scene name (its values are the starting point)")
@@ -28,8 +30,8 @@ def add_parser(sub) -> None:
         "--params",
         default="bend_stiffness",
         help="comma-separated parameters: stretch_stiffness (force/length), bend_stiffness, twist_stiffness "
-        "(force·length), youngs_modulus, shear_modulus (force/length²), or k_s,k_b,k_t,E,G "
-        "(default: bend_stiffness)",
+        "(force·length), youngs_modulus, shear_modulus (force/length²), load_scale (dimensionless factor on "
+        "every [loads] force and torque, from 1), or k_s,k_b,k_t,E,G,s_F (default: bend_stiffness)",
     )
     p.add_argument(
         "--loss",

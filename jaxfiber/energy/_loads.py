@@ -90,6 +90,13 @@ class BeadLoads(eqx.Module):
         """Whether the load needs the time (a profile is set)."""
         return self.profile is not None
 
+    def scaled(self, scale) -> BeadLoads:
+        """The same loads with every force and torque multiplied by `scale` (dimensionless, a scalar; traced
+        values welcome: the fit's load scale); beads and profile unchanged."""
+        scale = jnp.asarray(scale)
+        times = lambda v: None if v is None else scale.astype(v.dtype) * v  # noqa: E731
+        return BeadLoads(self.beads, times(self.force), times(self.torque), self.profile)
+
     def factor(self, t, dtype):
         """$s(t)$ (dimensionless); 1 for a constant load, where `t` may be `None`."""
         if self.profile is None:

@@ -295,6 +295,110 @@ def test_fit_recovers_bend_stiffness_with_shape_measures(target, loss):
 
 
 # ----------------------------------------------------------------------------------------------------------
+# The load magnitude: a 4-bead chain pulled and bent at its end beads (one more model structure, compiled once)
+
+LOAD_FORCE, LOAD_TORQUE = [0.0, 1.5, 0.5], [0.0, 0.0, 0.5]  # force, force·length (lab frame), on each end bead
+LOADED_KB = 2.0  # force·length: soft enough that the loads bend the chain visibly
+
+
+def loaded_scene(scale=1.0, bend_stiffness=LOADED_KB):
+    """4 straight beads along x in a quiescent fluid (free drain), the same force and torque (`scale` × the true
+    ones) on both end beads: the chain drifts and bends into a U; 2 time units, 5 saves."""
+    return scene_from_dict(
+        {
+            "fiber": {"n_beads": 4, **TRUE, "bend_stiffness": bend_stiffness},
+            "flow": {"type": "quiescent"},
+            "hydrodynamics": {"level": "free_drain"},
+            "loads": {
+                "beads": [0, -1],
+                "force": [scale * f for f in LOAD_FORCE],
+                "torque": [scale * t for t in LOAD_TORQUE],
+            },
+            "time": {"duration": 2.0, "save_interval": 0.5},
+            "integrator": {"rtol": 1e-10, "atol": 1e-12, "max_steps": 4000},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def loaded_target():
+    ts, x = trajectory(loaded_scene())
+    return {"time": ts, "positions": x}
+
+
+def test_gradient_wrt_load_scale_matches_finite_differences(loaded_target):
+    """The objective of a model with loads has one more row, the log load scale, after the stiffnesses; its
+    derivative (and the bending one beside it) agree with central differences (float64)."""
+    scene = loaded_scene()
+    log_k = np.log([TRUE["stretch_stiffness"], LOADED_KB, TRUE["twist_stiffness"], 1.0])
+    log_k = log_k + [0.2, -0.25, 0.1, 0.4]
+    value, grad, names = jf.apps.trajectory_loss(scene, loaded_target, log_k)
+    assert names == ("stretch", "bend", "twist", "loads")
+    assert float(value) > 0
+    for i in (1, 3):
+        e = np.zeros(4)
+        e[i] = FD_STEP
+        up = float(jf.apps.trajectory_loss(scene, loaded_target, log_k + e)[0])
+        down = float(jf.apps.trajectory_loss(scene, loaded_target, log_k - e)[0])
+        assert abs(float(grad[i])) > 1e-3 * float(value), f"{names[i]}: gradient vanishes, the check would be empty"
+        np.testing.assert_allclose(float(grad[i]), (up - down) / (2 * FD_STEP), rtol=FD_RTOL, err_msg=names[i])
+
+
+def test_fit_recovers_load_magnitude_from_three_times_off(loaded_target):
+    """Loads 3× too large: the fit finds s_F = 1/3 (1 %), and the fitted scene and model hold the true force and
+    torque."""
+    result = jf.apps.fit(
+        loaded_scene(scale=3.0),
+        loaded_target,
+        ("load_scale",),
+        tolerance=FIT_TOLERANCE,
+        max_iterations=40,
+        progress=False,
+    )
+    assert result.converged, result.status
+    assert result.initial_values["load_scale"] == 1.0
+    assert result.values["load_scale"] == pytest.approx(1 / 3, rel=RECOVERY_RTOL)
+    assert result.final_loss < 1e-12
+    np.testing.assert_allclose(result.scene["loads.force"], [LOAD_FORCE], rtol=RECOVERY_RTOL, atol=1e-12)
+    np.testing.assert_allclose(result.scene["loads.torque"], [LOAD_TORQUE], rtol=RECOVERY_RTOL, atol=1e-12)
+    assert result.scene["fiber.bend_stiffness"] == LOADED_KB  # not fitted: unchanged
+    np.testing.assert_allclose(result.model.loads.force, build(result.scene).model.loads.force, rtol=1e-12)
+    assert "load_scale = 0.33" in result.summary() and "s_F=" in _fit_progress_line(result)
+
+
+def _fit_progress_line(result):
+    from jaxfiber.apps._fit import _progress_detail
+
+    return _progress_detail(0, 1, result.final_loss, 0.0, result.parameters, list(result.values.values()))
+
+
+def test_fit_of_load_scale_and_bend_stiffness_together_reuses_the_program(loaded_target):
+    """Loads and k_b both 3× off, fitted together: both recovered (1 %), with the programs of the load-only fit."""
+    before = traces()
+    result = jf.apps.fit(
+        loaded_scene(scale=3.0, bend_stiffness=3 * LOADED_KB),
+        loaded_target,
+        "load_scale,k_b",
+        tolerance=FIT_TOLERANCE,
+        max_iterations=60,
+        progress=False,
+    )
+    assert result.converged, result.status
+    assert result.values["load_scale"] == pytest.approx(1 / 3, rel=RECOVERY_RTOL)
+    assert result.values["bend_stiffness"] == pytest.approx(LOADED_KB, rel=RECOVERY_RTOL)
+    assert result.scene["fiber.bend_stiffness"] == pytest.approx(result.values["bend_stiffness"])
+    after = traces()
+    assert after["objective"] - before["objective"] <= 1 and after["lbfgs"] - before["lbfgs"] <= 1, (before, after)
+
+
+def test_load_scale_needs_loads(target):
+    with pytest.raises(ValueError, match=r"`load_scale` cannot be fitted: the scene has no \[loads\]"):
+        jf.apps.fit(helix_scene(), target, ("load_scale", "k_b"), progress=False)
+    with pytest.raises(ValueError, match="Did you mean 'load_scale'"):
+        jf.apps.fit(helix_scene(), target, ("load_scal",), progress=False)
+
+
+# ----------------------------------------------------------------------------------------------------------
 # Bad input: clear errors, before anything is compiled
 
 
@@ -400,3 +504,4 @@ def test_parameter_aliases():
     assert canonical_parameters("k_b, k_t") == ("bend_stiffness", "twist_stiffness")
     assert canonical_parameters(["E"]) == ("youngs_modulus",)
     assert canonical_parameters("kb,G") == ("bend_stiffness", "shear_modulus")
+    assert canonical_parameters("s_F,k_b") == ("load_scale", "bend_stiffness")
