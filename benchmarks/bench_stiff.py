@@ -71,6 +71,7 @@ def main(argv=None) -> int:
     p.add_argument("--stiffness", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7])
     p.add_argument("--explicit-budget", type=float, default=3e4, help="most estimated tsit5 steps to attempt")
     p.add_argument("--no-write", action="store_true", help="print only")
+    p.add_argument("--gradient", action="store_true", help="also time a reverse-mode gradient through the stiff path")
     a = p.parse_args(argv)
     if a.quick:
         a.n, a.levels, a.stiffness = [6], ["free_drain"], [1e3, 1e5, 1e7]
@@ -125,17 +126,120 @@ def main(argv=None) -> int:
                     )
                     if not ok:
                         raise SystemExit(f"{solver} failed at N={n} {level} E*={e:g}")
-    stiff = [r for r in records if r["solver"] == "stiff"]
-    for n in a.n:
-        for level in a.levels:
-            s = {r["stiffness"]: r["steps"] for r in stiff if r["n_beads"] == n and r["level"] == level}
-            if len(s) > 1:
-                lo, hi = min(s), max(s)
-                print(f"N={n} {level}: stiff steps at E*={hi:.0e} / E*={lo:.0e} = {s[hi] / s[lo]:.2f}")
+    _summary(records, a.n, a.levels)
+    if a.gradient:
+        records.append(_gradient_cost())
     if not a.no_write:
         env = environment()
         append_jsonl(RESULTS, [{**r, **env} for r in records])
+        _plot(records, RESULTS.with_suffix(".png"))
     return 0
+
+
+def _summary(records, ns, levels):
+    """The issue's ratios: steps and wall time of the stiff path from the softest to the stiffest E*, and from
+    E* = 1e4 to 1e7; the stiff path at E* = 1e6 against tsit5 at E* = 1e3 (same N and level)."""
+    by = {(r["n_beads"], r["level"], r["stiffness"], r["solver"]): r for r in records}
+    for n in ns:
+        for level in levels:
+            s = {e: r for (n_, lv, e, sv), r in by.items() if (n_, lv, sv) == (n, level, "stiff")}
+            if len(s) > 1:
+                lo, hi = min(s), max(s)
+                print(
+                    f"N={n} {level}: stiff E*={hi:.0e} / E*={lo:.0e}: steps {s[hi]['steps'] / s[lo]['steps']:.2f}×, "
+                    f"wall {s[hi]['wall_s'] / s[lo]['wall_s']:.2f}×"
+                )
+            if 1e4 in s and 1e7 in s:
+                ratio = s[1e7]["wall_s"] / s[1e4]["wall_s"]
+                print(f"N={n} {level}: stiff wall E*=1e7 / E*=1e4 = {ratio:.2f} (target ≤ 2)")
+            ref = by.get((n, level, 1e3, "tsit5"))
+            if ref is not None and 1e6 in s:
+                print(
+                    f"N={n} {level}: stiff at E*=1e6 / tsit5 at E*=1e3 = {s[1e6]['wall_s'] / ref['wall_s']:.2f} "
+                    f"({s[1e6]['wall_s']:.1f} s / {ref['wall_s']:.1f} s; target ≤ 3 at N = 20 FTS)"
+                )
+
+
+def _gradient_cost(n=6, e=1e5):
+    """Reverse-mode gradient (default checkpointed adjoint) of a trajectory loss through the stiff path against its
+    forward solve: median of 3 after compilation, compile apart. Loss: the squared bead distances from the centre
+    at 6 saves over 2 time units of the perturbed start (E* = `e`, free drain)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    rest, y0 = perturbed_initial_state(n)
+    model, _ = flexible_model(rest, "free_drain", e)
+    ts = jnp.linspace(0.0, 2.0, 6)
+
+    def loss(log_kb):
+        m = eqx.tree_at(lambda m: m.energies[1].stiffness, model, jnp.exp(log_kb))
+        p = simulate(m, y0, ts, solver="stiff", rtol=1e-8, atol=1e-10).ys.positions
+        return jnp.sum((p - p.mean(axis=1, keepdims=True)) ** 2)
+
+    x0 = jnp.log(model.energies[1].stiffness)
+    out = {}
+    for name, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.grad(loss)))):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(x0))
+        first = time.perf_counter() - t0
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(x0))
+            walls.append(time.perf_counter() - t0)
+        out[name] = (float(np.median(walls)), max(first - float(np.median(walls)), 0.0))
+    ratio = out["gradient"][0] / out["forward"][0]
+    print(
+        f"gradient through stiff (N={n}, free drain, E*={e:.0e}, reverse mode): forward {out['forward'][0]:.2f} s, "
+        f"gradient {out['gradient'][0]:.2f} s = {ratio:.2f}× (target ≤ 5); compile {out['forward'][1]:.0f} s / "
+        f"{out['gradient'][1]:.0f} s"
+    )
+    return dict(
+        kind="gradient",
+        n_beads=n,
+        level="free_drain",
+        stiffness=e,
+        solver="stiff",
+        forward_s=out["forward"][0],
+        gradient_s=out["gradient"][0],
+        ratio=ratio,
+        compile_forward_s=out["forward"][1],
+        compile_gradient_s=out["gradient"][1],
+    )
+
+
+def _key(r):
+    return r["n_beads"], r["level"], r["solver"]
+
+
+def _plot(records, path):
+    """Wall time per rotation against E*, one panel per level, a line per (N, solver)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in records if r.get("kind") != "gradient" and r.get("ok")]
+    levels = sorted({r["level"] for r in runs}, key=["free_drain", "ft", "fts"].index)
+    if not levels:
+        return
+    fig, axes = plt.subplots(1, len(levels), figsize=(4.2 * len(levels), 3.6), squeeze=False, sharey=True)
+    for ax, level in zip(axes[0], levels, strict=True):
+        for n in sorted({r["n_beads"] for r in runs}):
+            for solver, style in (("stiff", "o-"), ("tsit5", "s--")):
+                key = (n, level, solver)
+                pts = sorted((r["stiffness"], r["wall_s"]) for r in runs if _key(r) == key)
+                if pts:
+                    ax.loglog(*zip(*pts, strict=True), style, label=f"N={n} {solver}")
+        ax.set_title(level)
+        ax.set_xlabel("E* = E/(ηγ̇)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("wall time per run (s, compile apart)")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

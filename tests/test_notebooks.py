@@ -16,7 +16,13 @@ pytest.importorskip("ipykernel")
 NOTEBOOK_DIR = pathlib.Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = [
     NOTEBOOK_DIR / f"{name}.ipynb"
-    for name in ("01_rigid_fibers", "02_flexible_fibers", "03_stiff_limit", "04_fit_bending_stiffness")
+    for name in (
+        "01_rigid_fibers",
+        "02_flexible_fibers",
+        "03_stiff_limit",
+        "04_fit_bending_stiffness",
+        "05_loads_and_ends",
+    )
 ]
 CELL_TIMEOUT_S = 600
 

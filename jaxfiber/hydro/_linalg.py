@@ -193,10 +193,30 @@ def lu_factor(a):
     return _lu_factor(jax.lax.stop_gradient(a))
 
 
+def _lu_matvec(lu, piv, v, trans):
+    """$A v$ (or $A^T v$) from the factors of $A = P L U$: two triangular products and a permutation, O(n²)."""
+    n = lu.shape[0]
+    lower = jnp.tril(lu, -1) + jnp.eye(n, dtype=lu.dtype)
+    upper = jnp.triu(lu)
+    perm = jax.lax.linalg.lu_pivots_to_permutation(piv, n)
+    if trans:  # Aᵀv = Uᵀ Lᵀ (Pᵀ v)
+        return upper.T @ (lower.T @ v[perm])
+    return (lower @ (upper @ v))[jnp.argsort(perm)]
+
+
 def lu_solve(lu_and_pivots, b, trans: int = 0):
-    """`jax.scipy.linalg.lu_solve` without batched LAPACK calls on CPU. Not differentiable (lineax never asks)."""
-    lu, piv = lu_and_pivots
-    return _LU_SOLVE[trans](lu, piv, b)
+    """`jax.scipy.linalg.lu_solve` without batched LAPACK calls on CPU.
+
+    Differentiable in `b` to any order, in forward and reverse mode (a `lax.custom_linear_solve`, transposed by the
+    solve with the transposed factors); the factors are constants (`lu_factor` is not differentiable).
+    """
+    lu, piv = jax.lax.stop_gradient(lu_and_pivots[0]), lu_and_pivots[1]
+    return jax.lax.custom_linear_solve(
+        lambda v: _lu_matvec(lu, piv, v, trans),
+        b,
+        solve=lambda _, r: _LU_SOLVE[trans](lu, piv, r),
+        transpose_solve=lambda _, r: _LU_SOLVE[1 - trans](lu, piv, r),
+    )
 
 
 class LoopBatchedLU(lx.LU):
@@ -216,5 +236,6 @@ class LoopBatchedLU(lx.LU):
         del options
         lu_and_piv, packed_structures, transpose = state
         vector = ravel_vector(vector, packed_structures)
-        solution = lu_solve(lu_and_piv, vector, trans=1 if transpose.value else 0)
+        lu, piv = lu_and_piv
+        solution = _LU_SOLVE[1 if transpose.value else 0](lu, piv, vector)
         return unravel_solution(solution, packed_structures), lx.RESULTS.successful, {}

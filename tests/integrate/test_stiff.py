@@ -63,28 +63,29 @@ def test_agrees_with_a_tight_explicit_reference():
 
 def test_derivative_through_the_stiff_path_matches_central_differences():
     """d/d(log k_b) of a trajectory loss (the end-to-end vector at t = 2) of a chain at E* = 2e3 (5 beads,
-    free drain) by forward mode through the stiff path (`adjoint="direct"`; the stages differentiated implicitly),
-    against central
-    differences of the forward solve (float64, relative step 1e-4), to 1e-5 relative. (At E* = 1e5 the loss
-    hardly depends on k_b, ~1/E*, and the finite differences drown in the Newton iteration's remainder: measured
-    5e-4 apart.) (Reverse mode through
-    the stiff path does not work yet: see the module docstring of `jaxfiber.integrate._esdirk`.)"""
+    free drain) through the stiff path, in reverse mode (`jax.grad`, diffrax's default checkpointed adjoint) and in
+    forward mode (`jax.jvp`, `adjoint="direct"`; the stages differentiated implicitly), against central
+    differences of the forward solve (float64, relative step 1e-4), to 1e-5 relative; the two modes agree to 1e-8.
+    (At E* = 1e5 the loss hardly depends on k_b, ~1/E*, and the finite differences drown in the Newton
+    iteration's remainder: measured 5e-4 apart.)"""
     model, y0 = _chain(5, 2e3)
     ts = jnp.array([0.0, 1.0, 2.0])
 
-    def loss(log_kb):
+    def loss(log_kb, adjoint="recursive_checkpoint"):
         m = eqx.tree_at(lambda m: m.energies[1].stiffness, model, jnp.exp(log_kb))
-        sol = simulate(m, y0, ts, solver="stiff", rtol=1e-10, atol=1e-12, adjoint="direct")
+        sol = simulate(m, y0, ts, solver="stiff", rtol=1e-10, atol=1e-12, adjoint=adjoint)
         r = sol.ys.positions[-1, -1] - sol.ys.positions[-1, 0]
         return jnp.sum(r * jnp.array([0.3, 1.0, 0.0]))
 
     x0 = jnp.log(model.energies[1].stiffness)
-    g = float(jax.jit(lambda x: jax.jvp(loss, (x,), (jnp.ones_like(x),))[1])(x0))
+    reverse = float(jax.jit(jax.grad(loss))(x0))
+    forward = float(jax.jit(lambda x: jax.jvp(lambda v: loss(v, "direct"), (x,), (jnp.ones_like(x),))[1])(x0))
     f = jax.jit(loss)
     d = 1e-4
     fd = (float(f(x0 + d)) - float(f(x0 - d))) / (2 * d)
-    assert abs(g) > 1e-6, g
-    assert g == pytest.approx(fd, rel=1e-5), (g, fd)
+    assert abs(reverse) > 1e-6, reverse
+    assert reverse == pytest.approx(fd, rel=1e-5), (reverse, fd)
+    assert forward == pytest.approx(reverse, rel=1e-8), (forward, reverse)
 
 
 def test_vmapped_stiffness_sweep_is_one_program_with_a_status_per_member():
