@@ -39,9 +39,9 @@ $(I - h\gamma\,\partial f/\partial y)\,\dot Z = \dot b + h\gamma\,\partial f/\pa
 *exact* $\partial f/\partial y$ (Jacobian–vector products) by iterative refinement preconditioned by $W$
 (`lax.custom_linear_solve`, so reverse mode transposes it), which converges at rate O($h$). So a gradient is the
 derivative of the discrete solution, whatever approximation the Newton matrix makes. Forward and reverse mode
-both work, with every diffrax adjoint (the default checkpointed one included), so `jax.grad` through a stiff
-trajectory and `jaxfiber.fit` do; the LU solves outside the stages (error filter, dense-output relaxation) are
-`custom_linear_solve`s in their right-hand side. All LU factorisations are
+both work (tested with the default checkpointed adjoint and `direct`; `backsolve` is not tested), so `jax.grad`
+through a stiff trajectory and `jaxfiber.fit` do; the LU solves outside the stages (error filter, dense-output
+relaxation) are `custom_linear_solve`s in their right-hand side. All LU factorisations are
 `hydro._linalg`'s, which never issue a batched LAPACK call on CPU: a `vmap` over runs (a sweep) is safe.
 """
 
