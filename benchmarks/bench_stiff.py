@@ -4,15 +4,19 @@ The flexible study's chain (touching beads of radius a = 1, η = 1, simple shear
 start of `jaxfiber.apps.study`), integrated over one rotation period of the rigid chain (γ̇T from `rigid_orbit`,
 time units 1/γ̇; the runs last 1.3 periods so that a rotation is measured) with 52 saved states, at
 E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
-rejected steps, wall time of the run (compile apart: the first call compiles and runs, the second is timed; the
-compile time is the difference), the largest saved bond strain (t > 0), and the errors of the rotation period
-and of ⟨[η]⟩ (`jaxfiber.analysis.trajectory_rheology`) against a tight run of the same path (rtol 1e-9). An
+rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
+compiling, the compile time the difference; later runs of the same program once), the largest saved bond
+strain (t > 0), the errors of the rotation period and of ⟨[η]⟩ (`jaxfiber.analysis.trajectory_rheology`)
+against a tight run of the same path (rtol 1e-9), and their differences from the rigid-body limit (the straight
+chain's orbit, `rigid_orbit`; they fall as 1/E*). An
 explicit run is skipped where its estimated step count (3.3/λ_max per step, `integrate._auto`) exceeds
 `--explicit-budget` steps.
 
 Usage::
 
-    python benchmarks/bench_stiff.py                 # N = 10, 20 at free drain, FT, FTS; E* = 1e3 … 1e7 (hours)
+    python benchmarks/bench_stiff.py                 # N = 10, 20, 30 at free drain, FT, FTS; E* = 1e3 … 1e7 (hours)
+    python benchmarks/bench_stiff.py --n 100 --levels ft
+    python benchmarks/bench_stiff.py --plot-only      # the PNG from all recorded runs (several processes' records)
     python benchmarks/bench_stiff.py --quick         # N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference
     python benchmarks/bench_stiff.py --n 10 --levels free_drain --stiffness 1e3 1e4 1e5 1e6 1e7
 
@@ -44,11 +48,18 @@ from jaxfiber.integrate._auto import relaxation_rate  # noqa: E402
 RESULTS = REPO_ROOT / "benchmarks" / "results" / "bench_stiff.jsonl"
 
 
-def _run(model, y0, ts, solver, rtol, atol):
+def _run(model, y0, ts, solver, rtol, atol, compiled: set | None = None):
+    """One solve: `(solution, wall s, compile s)`. The first solve of a program (`compiled` lacks its key: the
+    level, N, solver and tolerances, since models of one structure share one program) is run twice, the first
+    call compiling; later ones once, their compile time 0. `compiled=None`: run once, untimed (a reference)."""
+    key = (model.hydrodynamics.name, y0.positions.shape[0], solver, rtol, atol)
     t0 = time.perf_counter()
     sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
     jax.block_until_ready(sol.ys)
     first = time.perf_counter() - t0
+    if compiled is None or key in compiled:
+        return sol, first, 0.0
+    compiled.add(key)
     t0 = time.perf_counter()
     sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
     jax.block_until_ready(sol.ys)
@@ -57,7 +68,10 @@ def _run(model, y0, ts, solver, rtol, atol):
 
 
 def _observables(model, ts, sol):
-    r = analysis.trajectory_rheology(model, np.asarray(ts), sol.ys)
+    """Period, ⟨[η]⟩ and the largest saved bond strain of a run. The average starts at the first save after t = 0:
+    the perturbed start is not on the slow manifold (its bends relax in 8πηa³/k_b ≪ a save interval), and its
+    elastic stress, ∝ E*, would add 1/(2 × saves per period) of it to the average (+31 % at N = 6, E* = 1e7)."""
+    r = analysis.trajectory_rheology(model, np.asarray(ts), sol.ys, t_start=float(ts[1]))
     x = np.asarray(sol.ys.positions)
     strain = np.abs(np.linalg.norm(np.diff(x[1:], axis=-2), axis=-1) / 2 - 1).max()
     return float(r["period"]), float(r["mean_intrinsic_viscosity"]), float(strain)
@@ -66,19 +80,26 @@ def _observables(model, ts, sol):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference")
-    p.add_argument("--n", type=int, nargs="+", default=[10, 20])
+    p.add_argument("--n", type=int, nargs="+", default=[10, 20, 30])
     p.add_argument("--levels", nargs="+", default=["free_drain", "ft", "fts"])
     p.add_argument("--stiffness", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7])
     p.add_argument("--explicit-budget", type=float, default=3e4, help="most estimated tsit5 steps to attempt")
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--gradient", action="store_true", help="also time a reverse-mode gradient through the stiff path")
+    p.add_argument("--plot-only", action="store_true", help="redraw the PNG from every record in the JSONL file")
     a = p.parse_args(argv)
+    if a.plot_only:
+        import json
+
+        with open(RESULTS) as fh:
+            _plot([json.loads(line) for line in fh if line.strip()], RESULTS.with_suffix(".png"))
+        return 0
     if a.quick:
         a.n, a.levels, a.stiffness = [6], ["free_drain"], [1e3, 1e5, 1e7]
-    records = []
+    records, compiled = [], set()
     for n in a.n:
         for level in a.levels:
-            period = rigid_orbit(n, level, n_angles=32)[0]
+            period, rigid_viscosity = rigid_orbit(n, level, n_angles=128)[:2]
             ts = np.linspace(0.0, 1.3 * period, 53)
             rest, y0 = perturbed_initial_state(n)
             for e in a.stiffness:
@@ -92,7 +113,7 @@ def main(argv=None) -> int:
                     if solver == "tsit5" and explicit_steps > a.explicit_budget:
                         print(f"N={n:3d} {level:10s} E*={e:.0e} tsit5 skipped (~{explicit_steps:.0f} steps)")
                         continue
-                    sol, wall, compile_s = _run(model, y0, ts, solver, 1e-6, 1e-8)
+                    sol, wall, compile_s = _run(model, y0, ts, solver, 1e-6, 1e-8, compiled)
                     ok = bool(sol.result == dfx.RESULTS.successful)
                     obs = _observables(model, ts, sol) if ok else (np.nan,) * 3
                     rec = dict(
@@ -112,11 +133,19 @@ def main(argv=None) -> int:
                     if ref is not None:
                         rec["period_error"] = abs(obs[0] - ref[0]) / abs(ref[0])
                         rec["viscosity_error"] = abs(obs[1] - ref[1]) / abs(ref[1])
+                    # the rigid-body limit (quadrature over the orbit of the straight chain, `rigid_orbit`): the
+                    # flexible chain's period and ⟨[η]⟩ approach it as 1/E* (README, "Stiff limit")
+                    rec["rigid_period_difference"] = (obs[0] - period) / period
+                    rec["rigid_viscosity_difference"] = (obs[1] - rigid_viscosity) / rigid_viscosity
                     records.append(rec)
                     errs = (
                         f" period err {rec['period_error']:.1e} [η] err {rec['viscosity_error']:.1e}"
                         if ref is not None
                         else ""
+                    )
+                    errs += (
+                        f" vs rigid: period {rec['rigid_period_difference']:+.1e} "
+                        f"[η] {rec['rigid_viscosity_difference']:+.1e}"
                     )
                     print(
                         f"N={n:3d} {level:10s} E*={e:.0e} {solver:5s} ok={ok} steps {rec['steps']:6d} "
