@@ -11,29 +11,36 @@ at free drain and FT. For each level:
   revolution (`jf.analysis.trajectory_rheology` gives its period γ̇T, 1) before it is timed.
 
 Both are compiled apart (`jax.jit(fn).lower(*args).compile()`, the model's arrays passed as arguments), warmed up
-once and timed `--repeats` times (median and min, wall seconds). Records go to
-``benchmarks/results/bench_scene.jsonl``.
+once and timed `--repeats` times (median and min, wall seconds).
+
+Each threading mode runs in its own process (XLA reads its flags when its CPU backend starts), one after the other,
+`--rounds` times (A B C A B C …):
+
+* ``single``: `OPENBLAS_NUM_THREADS=1` and `XLA_FLAGS=--xla_cpu_multi_thread_eigen=false` in the environment;
+* ``configured``: no threading variable set, `jf.configure_cpu()` called after import (one BLAS thread, set at
+  run time; what the notebooks and the README's quick start do);
+* ``default``: no threading variable set and no call (what a Python user got before `configure_cpu`).
+
+The table gives each mode's figures and their ratio to ``single`` (the issue's target: ``configured`` within 1.3×
+at a load of 2–4). Records (with `threads`) go to ``benchmarks/results/bench_scene.jsonl``.
 
 Usage::
 
-    python benchmarks/bench_scene.py            # free drain, FT, FTS (~1 min)
-    python benchmarks/bench_scene.py --quick    # FTS only (~20 s, mostly compiling)
+    python benchmarks/bench_scene.py            # free drain, FT, FTS; single, configured, default (~4 min)
+    python benchmarks/bench_scene.py --quick    # FTS only; single and configured (~50 s, mostly compiling)
+    python benchmarks/bench_scene.py --threads configured --levels ft   # one mode, one level
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
-
-# On a shared 2-core CPU OpenBLAS's own thread pool and XLA's multi-threaded Eigen stall the small dense
-# solves (measured here at a load of ~5: one FTS vector field 22.6 ms with the default threading, the rotation
-# not finished after 10 minutes). Single-threaded unless --default-threads; recorded in every record.
-if "--default-threads" not in sys.argv:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import jax
 
@@ -124,25 +131,31 @@ def run_level(level, repeats, env, log):
     return records
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="FTS only")
-    p.add_argument("--levels", nargs="+", choices=LEVELS)
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--default-threads", action="store_true", help="leave OpenBLAS / XLA threading as it is")
-    p.add_argument("--output", type=Path, default=RESULTS)
-    p.add_argument("--no-write", action="store_true")
-    args = p.parse_args(argv)
-    levels = args.levels or (["fts"] if args.quick else list(LEVELS))
+THREADS = ("single", "configured", "default")
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "XLA_FLAGS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def mode_environment(mode):
+    """The environment of a child process that measures threading mode `mode` (see the module docstring)."""
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
+    if mode == "single":
+        env.update(OPENBLAS_NUM_THREADS="1", XLA_FLAGS="--xla_cpu_multi_thread_eigen=false")
+    return env
+
+
+def run_child(mode, levels, repeats):
+    """Measure `levels` in threading mode `mode` in this process; returns the records."""
+    if mode == "configured":
+        jf.configure_cpu()
     env = _timing.environment()
-    env["quick"] = bool(args.quick)
+    env["threads"] = mode
     env["openblas_num_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "")
     print(
-        f"bench_scene: {env['device_kind']} ({env['platform']}), jax {env['jax_version']}, float64, "
-        f"{env['nproc']} CPU(s), load {env['loadavg_1m_at_start']}, XLA_FLAGS={env['xla_flags']!r}, "
-        f"OPENBLAS_NUM_THREADS={env['openblas_num_threads']!r}"
+        f"[{mode}] {env['device_kind']} ({env['platform']}), jax {env['jax_version']}, float64, "
+        f"{env['nproc']} CPU(s), load {env['loadavg_1m_at_start']:.2f}, XLA_FLAGS={env['xla_flags']!r}, "
+        f"OPENBLAS_NUM_THREADS={env['openblas_num_threads']!r}",
+        flush=True,
     )
-    rows = []
 
     def log(rec):
         extra = ""
@@ -151,42 +164,84 @@ def main(argv=None) -> int:
                 f"  {rec['solver_steps']} steps ({rec['rejected_steps']} rejected), "
                 f"{_timing.format_seconds(rec['s_per_step_min'])}/step, γ̇T = {rec['period']:.4f}"
             )
-        rows.append(
-            {
-                "level": rec["level"],
-                "path": rec["path"],
-                "compile": f"{rec['compile_s']:.1f} s",
-                "median": _timing.format_seconds(rec["median_s"]),
-                "min": _timing.format_seconds(rec["min_s"]),
-                "extra": extra.strip(),
-            }
-        )
         print(
-            f"  {rec['level']:>10} {rec['path']:<13} compile {rec['compile_s']:.1f} s  median "
+            f"  [{mode}] {rec['level']:>10} {rec['path']:<13} compile {rec['compile_s']:.1f} s  median "
             f"{_timing.format_seconds(rec['median_s'])}  min {_timing.format_seconds(rec['min_s'])}{extra}",
             flush=True,
         )
 
-    t0 = time.perf_counter()
     records = []
     for level in levels:
-        records += run_level(level, args.repeats, env, log)
+        records += run_level(level, repeats, env, log)
+    return records
+
+
+def summary_rows(records, modes):
+    """One row per (level, path): each mode's min and median (best over rounds) and its ratio to `single`."""
+    rows = []
+    keys = dict.fromkeys((r["level"], r["path"]) for r in records)
+    for level, path in keys:
+        best = {}
+        for m in modes:
+            mine = [r for r in records if (r["level"], r["path"], r["threads"]) == (level, path, m)]
+            if mine:
+                best[m] = (min(r["min_s"] for r in mine), min(r["median_s"] for r in mine))
+        row = {"level": level, "path": path}
+        for m, (lo, med) in best.items():
+            row[m] = f"{_timing.format_seconds(lo)} / {_timing.format_seconds(med)}"
+            if m != "single" and "single" in best:
+                row[m + "_ratio"] = f"{lo / best['single'][0]:.2f}× / {med / best['single'][1]:.2f}×"
+        rows.append(row)
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="FTS only; threading modes single and configured")
+    p.add_argument("--levels", nargs="+", choices=LEVELS)
+    p.add_argument("--threads", nargs="+", choices=THREADS, help="threading modes (default: all; --quick: two)")
+    p.add_argument("--rounds", type=int, default=1, help="times each mode is measured, modes alternating")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--output", type=Path, default=RESULTS)
+    p.add_argument("--no-write", action="store_true")
+    p.add_argument("--child", choices=THREADS, help=argparse.SUPPRESS)  # internal: measure one mode here
+    p.add_argument("--child-records", type=Path, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    levels = args.levels or (["fts"] if args.quick else list(LEVELS))
+    if args.child:
+        records = run_child(args.child, levels, args.repeats)
+        for rec in records:
+            rec["quick"] = bool(args.quick)
+        args.child_records.write_text(json.dumps(records))
+        return 0
+    modes = args.threads or (["single", "configured"] if args.quick else list(THREADS))
+    t0 = time.perf_counter()
+    records = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rnd in range(args.rounds):
+            for mode in modes:
+                out = Path(tmp) / f"{mode}_{rnd}.json"
+                cmd = [sys.executable, __file__, "--child", mode, "--child-records", str(out)]
+                cmd += ["--levels", *levels, "--repeats", str(args.repeats)] + (["--quick"] if args.quick else [])
+                done = subprocess.run(cmd, env=mode_environment(mode), check=False)
+                if done.returncode != 0:
+                    print(f"bench_scene: the {mode} run failed (exit {done.returncode})", file=sys.stderr)
+                    return done.returncode
+                records += json.loads(out.read_text())
     total = time.perf_counter() - t0
     print()
+    print("min / median per threading mode, and the ratio to `single` (min / median):")
+    columns = [("level", "level"), ("path", "what")]
+    for m in modes:
+        columns.append((m, m))
+        if m != "single" and "single" in modes:
+            columns.append((m + "_ratio", f"{m} ÷ single"))
+    print(_timing.format_table(summary_rows(records, modes), columns))
+    loads = [r["loadavg_1m_at_start"] for r in records if r.get("loadavg_1m_at_start") is not None]
     print(
-        _timing.format_table(
-            rows,
-            [
-                ("level", "level"),
-                ("path", "what"),
-                ("compile", "compile"),
-                ("median", "median"),
-                ("min", "min"),
-                ("extra", "rotation"),
-            ],
-        )
+        f"total wall time {total:.1f} s; 1-min load average at the children's starts {min(loads):.2f}–"
+        f"{max(loads):.2f}, at the end {os.getloadavg()[0]:.2f}"
     )
-    print(f"total wall time {total:.1f} s; 1-min load average at end {os.getloadavg()[0]:.2f}")
     if not args.no_write:
         _timing.append_jsonl(args.output, records)
         print(f"appended {len(records)} records to {args.output}")

@@ -13,6 +13,11 @@ divided by the wall time (under vmap the batch runs until its slowest member is 
 early are masked, so their extra iterations are not counted). Before timing, every vmapped member is checked
 against its single run (relative 1e-10).
 
+Beside it, the ceiling of what batching can buy on this device: one vector-field evaluation of every member at its
+initial state, in one compiled program, either under ``jax.vmap`` (batched) or in a ``lax.map`` (one member after
+the other, unbatched, no Python dispatch); their ratio (``vf map÷vmap``) bounds the sweep's speed-up over a loop
+once the loop's per-call overhead is gone (~85 % of a tsit5 step is its six vector-field evaluations here).
+
 Usage::
 
     python benchmarks/bench_sweep.py            # B = 1, 4, 16, 64, 256; N = 6, FT, 5 time units
@@ -37,6 +42,7 @@ jax.config.update("jax_enable_x64", True)
 
 import math  # noqa: E402
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -66,6 +72,20 @@ def member_problems(scene, angles):
     ]
 
 
+def vector_field_per_member(batch, repeats):
+    """Seconds per member of one vector-field evaluation of every member: `(under vmap, in a lax.map)`, min."""
+    dynamic, static = eqx.partition(batch.models, eqx.is_array)
+
+    def one(dyn, y):
+        return eqx.combine(dyn, static).vector_field(0.0, y)
+
+    b = jax.tree.leaves(batch.y0)[0].shape[0]
+    t_vmap = _timing.bench(jax.vmap(one), dynamic, batch.y0, repeats=repeats)
+    t_map = _timing.bench(lambda d, y: jax.lax.map(lambda dy: one(*dy), (d, y)), dynamic, batch.y0, repeats=repeats)
+    np.testing.assert_allclose(t_vmap.output.positions, t_map.output.positions, rtol=1e-12, atol=1e-14)
+    return t_vmap.min_s / b, t_map.min_s / b
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="B = 1, 4 and 1 time unit")
@@ -82,6 +102,7 @@ def main(argv=None):
         args.batches, args.duration = [1, 4], 1.0
     env = _timing.environment()
     env["openblas_num_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "")  # see benchmarks/README.md
+    env["configure_cpu"] = jf.configure_cpu()["skipped"] or "one BLAS thread"  # what a notebook does
     scene = base_scene(args.n_beads, args.level, args.duration)
     records, rows = [], []
     single = None
@@ -120,6 +141,7 @@ def main(argv=None):
                 jax.block_until_ready(p.simulate())
             loop_times.append(time.perf_counter() - t0)
         vm, lm = statistics.median(times), statistics.median(loop_times)
+        vf_vmap, vf_map = vector_field_per_member(batch, max(args.repeats, 20))
         rec = dict(
             env,
             benchmark="bench_sweep",
@@ -141,6 +163,9 @@ def main(argv=None):
             loop_fiber_steps_per_s=loop_steps / lm,
             speedup=lm / vm,
             single_compile_s=single,
+            vf_vmap_per_member_s=vf_vmap,
+            vf_map_per_member_s=vf_map,
+            vf_ceiling=vf_map / vf_vmap,
         )
         records.append(rec)
         rows.append(
@@ -153,6 +178,8 @@ def main(argv=None):
                 "tv": f"{steps / vm:,.0f}",
                 "tl": f"{loop_steps / lm:,.0f}",
                 "speedup": f"{lm / vm:.1f}×",
+                "vf": f"{_timing.format_seconds(vf_vmap)} / {_timing.format_seconds(vf_map)}",
+                "ceiling": f"{vf_map / vf_vmap:.1f}×",
             }
         )
     print(
@@ -171,6 +198,8 @@ def main(argv=None):
                 ("tv", "vmap fiber-steps/s"),
                 ("tl", "loop fiber-steps/s"),
                 ("speedup", "speed-up"),
+                ("vf", "vf per member vmap / map"),
+                ("ceiling", "vf map÷vmap"),
             ],
         )
     )

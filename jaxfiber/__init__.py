@@ -10,6 +10,7 @@ yourself with `jax.config.update("jax_enable_x64", True)` (recommended for simul
 import importlib.metadata
 
 from . import analysis as analysis, apps as apps, hydro as hydro, io as io, scene as scene
+from ._cpu import configure_cpu as configure_cpu
 from .dynamics import (
     FlexibleFiber as FlexibleFiber,
     RigidFiber as RigidFiber,

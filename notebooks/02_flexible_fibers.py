@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -36,6 +38,8 @@ import numpy as np
 from IPython.display import Image, display
 
 import jaxfiber as jf
+
+jf.configure_cpu()  # one BLAS thread for the small dense solves: no stall on shared cores
 
 rh = jf.analysis
 st = jf.apps.study

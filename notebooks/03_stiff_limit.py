@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -34,6 +36,8 @@ import os
 from IPython.display import Image, display
 
 import jaxfiber as jf
+
+jf.configure_cpu()  # one BLAS thread for the small dense solves: no stall on shared cores
 
 FULL = False  # True: N = 5, E* = 1e3 … 3e4 (several minutes); False: N = 3, E* = 300, 1000, free drain and FTS
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")

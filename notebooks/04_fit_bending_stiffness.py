@@ -6,6 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -36,6 +37,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
+
+jf.configure_cpu()  # one BLAS thread for the small dense solves: no stall on shared cores
 
 # %% [markdown]
 # ## The scene and the observation
