@@ -162,6 +162,71 @@ def test_classification_rigid_vs_flexible_and_vmapped_sweep():
         np.testing.assert_allclose(a, b, atol=1e-6)
 
 
+def test_onset_bracket_on_synthetic_classes():
+    """The onset bracket: the stiffest change to rigid rotation, whatever the sample order; a rigid orbit below a
+    bent one is on the bent side; an onset outside the samples is reported as such."""
+    s, b, r = "s_turn", "springy_rotation", "rigid_rotation"
+    o = st.onset_bracket([300.0, 10.0, 1000.0, 30.0, 100.0], [r, "complex", r, s, b])
+    assert (o.low, o.high, o.low_class, o.status) == (100.0, 300.0, b, "bracketed")
+    np.testing.assert_allclose([o.ratio, o.estimate], [3.0, np.sqrt(3e4)], rtol=1e-15)
+    o = st.onset_bracket([10.0, 20.0, 40.0, 80.0], [b, r, b, r])  # non-monotonic: the stiffest change counts
+    assert (o.low, o.high) == (40.0, 80.0)
+    assert st.onset_bracket([1.0, 2.0], [r, r]).status == "below_samples"
+    o = st.onset_bracket([1.0, 2.0], [s, b])
+    assert o.status == "above_samples" and o.ratio == np.inf and np.isnan(o.estimate)
+    with pytest.raises(ValueError, match="3 stiffnesses but 2"):
+        st.onset_bracket([1.0, 2.0, 3.0], [r, r])
+
+
+@pytest.mark.parametrize(("true_onset", "n_rounds"), [(1234.0, 2), (1.5e4, 3), (60.0, 3), (3.0e5, 4)])
+def test_find_onset_brackets_a_step_within_the_target(true_onset, n_rounds):
+    """Rounds of the full study's lattice (N = 10) around a synthetic class step at `true_onset`: the bracket
+    holds it, is within 1.5 (the lattice ratio), and every sample is a lattice value; an onset above or below the
+    first round is chased outwards first."""
+    ran = []
+
+    def run_round(es):
+        ran.append(list(es))
+        return ["rigid_rotation" if e >= true_onset else "s_turn" for e in es]
+
+    first = st.coarse_grid(10)
+    o, rounds = st.find_onset(run_round, first, target=st.ONSET_RATIO, round_size=2, extend=1.5**3, max_rounds=6)
+    assert o.status == "bracketed" and o.low < true_onset <= o.high, (o, ran)
+    assert o.ratio <= 1.5 * (1 + 1e-9) and rounds == len(ran)
+    j = np.log(np.concatenate(ran) / (0.2 * 10**4)) / np.log(1.5)
+    np.testing.assert_allclose(j, np.round(j), atol=1e-9)  # lattice values only
+    assert rounds == n_rounds
+    # a target already met runs no further round; no target: only the first round
+    near = [true_onset / 1.2, true_onset * 1.2]
+    assert st.find_onset(run_round, near, target=1.5, round_size=4, extend=2.0, max_rounds=6)[1] == 1
+    assert st.find_onset(run_round, [1.0, 1e6], target=None, round_size=4, extend=2.0, max_rounds=6)[1] == 1
+
+
+def test_flexible_study_refines_the_onset_from_bent_to_rigid(tmp_path):
+    """A small study (N = 5, free drain, explicit steps) from a bent (E* = 10) and a rigid (300) orbit: refinement
+    rounds narrow the onset to the target, the chain bends below the bracket and rotates rigidly, at the rigid period,
+    above it; the onset table written equals the one re-derived from the rows and the figures are drawn."""
+    rows, hi = st.study_flexible(
+        tmp_path, sweep={5: (10.0, 300.0)}, levels=("free_drain",), onset_ratio=4.0, verbose=False
+    )
+    assert hi == [] and len(rows) == 4 and {r["round"] for r in rows} == {0, 1}
+    assert {r["solver"] for r in rows} == {"tsit5"}  # "auto" at the stiffest member
+    (onset,) = st.onset_table(rows)
+    assert onset["onset_status"] == "bracketed" and onset["bracket_ratio"] <= 4.0
+    np.testing.assert_allclose(onset["bracket_ratio"], 30 ** (1 / 3), rtol=1e-12)
+    by = {r["stiffness"]: r for r in rows}
+    low, high = by[onset["onset_low"]], by[onset["onset_high"]]
+    assert low["orbit_class"] != "rigid_rotation" and low["max_abs_turning"] >= 0.2
+    assert high["orbit_class"] == "rigid_rotation" and high["min_end_to_end"] > 0.99
+    assert abs(high["period_strain"] / high["rigid_period_strain"] - 1) < 1e-2
+    with open(tmp_path / "flexible_onset.csv") as f:
+        (written,) = list(csv.DictReader(f))
+    for k in ("onset_low", "onset_high", "onset", "forgacs_mason"):
+        np.testing.assert_allclose(float(written[k]), onset[k], rtol=1e-12)
+    assert (tmp_path / "flexible_onset.png").stat().st_size > 10_000
+    assert (tmp_path / "flexible.png").stat().st_size > 10_000
+
+
 def test_period_average_and_rotation_period_on_analytic_data():
     """Whole-period averages of a periodic signal (off-grid window) and crossing times of a known angle."""
     p = 7.3

@@ -5,10 +5,12 @@ Each study writes CSV tables and PNG figures into an output folder and returns i
 * `study_rigid`: straight rigid chains of N touching beads tumbling in the shear plane, at the three levels of
   hydrodynamics, by the exact quadrature over the orientation angle (`jaxfiber.analysis.rigid_in_plane_orbit`):
   period, effective aspect ratio, orbit-averaged $[\eta]$, $[N_1]$, $[N_2]$ → `rigid.csv`, `rigid.png`.
-* `study_flexible`: flexible PSM chains over a sweep of the dimensionless stiffness $E^* = E/(\eta\dot\gamma)$ at
-  free drain and FTS, each sweep one batch of the sweep engine (`run_flexible_sweep`): Forgacs–Mason orbit class,
-  period, minimum end-to-end distance, $\langle[\eta]\rangle$, $\langle[N_1]\rangle$ → `flexible.csv`,
-  `flexible_hi.csv` (free drain vs FTS), `flexible.png`; `replot_flexible` redraws them from the files.
+* `study_flexible`: flexible PSM chains of N = 10, 20, 30 over the dimensionless stiffness
+  $E^* = E/(\eta\dot\gamma)$ across the buckling onset at free drain and FTS, each round of a sweep one batch of the
+  sweep engine (`run_flexible_sweep`), rounds narrowing the onset bracket to a factor 1.5 (`onset_bracket`,
+  `find_onset`): Forgacs–Mason orbit class, period, minimum end-to-end distance, $\langle[\eta]\rangle$,
+  $\langle[N_1]\rangle$ → `flexible.csv`, `flexible_onset.csv`, `flexible_hi.csv` (free drain vs FTS),
+  `flexible.png`, `flexible_onset.png`; `replot_flexible` redraws them from the files.
 * `study_stiff_limit`: the flexible model with growing $E^*$ against the rigid model at each level →
   `stiff_limit.csv`, `stiff_limit.png`; `replot_stiff_limit` redraws the figure.
 
@@ -32,10 +34,15 @@ from ._common import (
 )
 from ._flexible import (
     FLEXIBLE_SWEEP as FLEXIBLE_SWEEP,
+    ONSET_RATIO as ONSET_RATIO,
+    coarse_grid as coarse_grid,
+    onset_table as onset_table,
     replot_flexible as replot_flexible,
     run_flexible_sweep as run_flexible_sweep,
     study_flexible as study_flexible,
+    sweep_solver as sweep_solver,
 )
+from ._onset import OnsetBracket as OnsetBracket, find_onset as find_onset, onset_bracket as onset_bracket
 from ._rigid import RIGID_N_QUICK as RIGID_N_QUICK, study_rigid as study_rigid
 from ._stiff_limit import replot_stiff_limit as replot_stiff_limit, study_stiff_limit as study_stiff_limit
 

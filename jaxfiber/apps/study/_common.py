@@ -72,8 +72,18 @@ def rigid_orbit(n, level, n_angles=64):
 # ----------------------------------------------------------------------------------------------------------
 # Tables
 
-_TEXT_COLUMNS = ("hydrodynamics", "orbit_class", "status", "average_window", "batched", "u_fold")
-_INT_COLUMNS = ("n_beads", "steps")
+_TEXT_COLUMNS = (
+    "hydrodynamics",
+    "orbit_class",
+    "status",
+    "average_window",
+    "batched",
+    "u_fold",
+    "solver",
+    "onset_status",
+    "class_low",
+)
+_INT_COLUMNS = ("n_beads", "steps", "round", "rounds", "n_runs")
 
 
 def write_csv(path, rows):
@@ -89,7 +99,7 @@ def write_csv(path, rows):
 
 
 def read_csv(path) -> list[dict]:
-    """A table written by `write_csv`, numbers parsed back (`n_beads`, `steps` as int)."""
+    """A table written by `write_csv`, numbers parsed back (`_INT_COLUMNS` as int)."""
     with open(path) as f:
         return [_parse(r) for r in csv.DictReader(f)]
 
