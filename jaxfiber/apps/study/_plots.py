@@ -191,7 +191,7 @@ def plot_flexible_onset(onsets, path):
     ax[1].set_xticks(ns, [f"{v:g}" for v in ns])
     ax[1].set_xlabel("N (beads)")
     ax[1].set_ylabel(r"$E^*_c$(FTS) / $E^*_c$(free drain)")
-    ax[1].set_title("How hydrodynamic interactions move the onset (bars: range the brackets allow)")
+    ax[1].set_title("HI moves the onset (bars: the range the brackets allow)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
