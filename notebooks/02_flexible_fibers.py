@@ -44,7 +44,7 @@ jf.configure_cpu()  # one BLAS thread for the small dense solves: no stall on sh
 rh = jf.analysis
 st = jf.apps.study
 
-FULL = False  # True: the full study (N = 10 and 20, ~10-15 min on 2 cores); False: N = 4, two stiffnesses
+FULL = False  # True: the full study (N = 10, 20, 30 across the onset, ~1 h on 2 shared cores); False: N = 4
 OUT = os.environ.get("JAXFIBER_STUDY_OUT", "study_output")
 
 # %% [markdown]
