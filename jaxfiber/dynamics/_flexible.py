@@ -22,7 +22,7 @@ from jaxtyping import Array
 
 from ..energy import AbstractEnergy, BeadLoads, Bend, BodyForce, Stretch, Twist
 from ..flow import LinearFlow, quiescent
-from ..forces import EndConstraints, NonSlip, generalized_forces
+from ..forces import EndConstraints, NonSlip, generalized_forces, stack_transpose_apply
 from ..geometry import FiberState, multiply, normalize
 from ..hydro import AbstractHydrodynamics, spd_solve
 
@@ -97,28 +97,17 @@ class FlexibleFiber(eqx.Module):
         f_total = sum(forces.values(), start=jnp.zeros_like(x))
         t_total = sum(torques.values(), start=jnp.zeros_like(x))
         f = jnp.concatenate([f_total.reshape(-1), t_total.reshape(-1)])
-        flow = self._flow(dtype)
-        response = self.hydrodynamics.linear_response(x, flow, a, eta)
-        u = response.velocities(f)
-        if self.flow is not None:
-            u = u + jnp.concatenate([flow.velocity(x).reshape(-1), jnp.tile(flow.angular_velocity, n)])
-        rows = self._constraint_rows(x, q)
-        if rows:
-            g = jnp.concatenate([r[1] for r in rows])
-            jac = jnp.concatenate([r[2] for r in rows])
-            rate = jnp.concatenate([jnp.full(r[1].shape, r[3].astype(dtype)) for r in rows])
-            a_mat = jac @ response.m_eff @ jac.T
-            lam = -spd_solve(a_mat, jac @ u + rate * g, "Constraint matrix", check=False)
-            start = 0
-            for name, g_c, jac_c, _ in rows:  # each constraint's share of J^T λ, reported by name
-                fc = jac_c.T @ lam[start : start + g_c.shape[0]]
-                start += g_c.shape[0]
-                forces[name], torques[name] = fc[: 3 * n].reshape(n, 3), fc[3 * n :].reshape(n, 3)
-            fc = jac.T @ lam
-            u = u + response.m_eff @ fc
-            f = f + fc
-        einstein = self.hydrodynamics.bead_stresslets_without_unknowns(flow, n, a, eta, dtype)
-        stresslets = response.stresslets(f, n, einstein)
+        blocks = self._constraint_blocks(x, q)
+        rows = tuple(r for _, _, rs, _ in blocks for r in rs)
+        offset = jnp.concatenate([c.relaxation_rate.astype(dtype) * g for _, g, _, c in blocks]) if blocks else None
+        motion = self.hydrodynamics.solve_constrained(x, self._flow(dtype), a, eta, f, rows, offset)
+        start = 0
+        for name, g, rs, _ in blocks:  # each constraint's share of J^T λ, reported by name
+            lam = motion.multipliers[start : start + g.shape[0]]
+            start += g.shape[0]
+            fc = stack_transpose_apply(rs, lam, n)
+            forces[name], torques[name] = fc[: 3 * n].reshape(n, 3), fc[3 * n :].reshape(n, 3)
+        u, f = motion.velocities, motion.forces
         return BeadDynamics(
             velocities=u[: 3 * n].reshape(n, 3),
             angular_velocities=u[3 * n :].reshape(n, 3),
@@ -126,14 +115,27 @@ class FlexibleFiber(eqx.Module):
             torques=torques,
             hydrodynamic_forces=-f[: 3 * n].reshape(n, 3),
             hydrodynamic_torques=-f[3 * n :].reshape(n, 3),
-            stresslets=stresslets,
+            stresslets=motion.stresslets,
         )
 
-    def _constraint_rows(self, x, q):
-        """`[(name, g, J, relaxation rate)]` of the constraints present (non-slip, then held ends), all solved
-        together by one set of Lagrange multipliers."""
+    def _constraint_blocks(self, x, q):
+        """`[(name, g, rows, constraint)]` of the constraints present (non-slip, then held ends), all solved
+        together by one set of Lagrange multipliers; `rows` a tuple of `BeadRows` (the Jacobian's blocks)."""
         present = (("non_slip", self.non_slip), ("ends", self.ends))
-        return [(name, *c.residual_and_jacobian(x, q), c.relaxation_rate) for name, c in present if c is not None]
+        out = []
+        for name, c in present:
+            if c is not None:
+                g, rows = c.residual_and_rows(x, q)
+                out.append((name, g, rows if isinstance(rows, tuple) else (rows,), c))
+        return out
+
+    def _constraint_rows(self, x, q):
+        """`[(name, g, J, relaxation rate)]` of the constraints present, $J$ dense `(rows, 6N)`."""
+        n = x.shape[0]
+        return [
+            (name, g, jnp.concatenate([r.dense(n) for r in rows]), c.relaxation_rate)
+            for name, g, rows, c in self._constraint_blocks(x, q)
+        ]
 
     def elastic_forces(self, state: FiberState):
         """Generalized forces of all energy terms `(6N,)`: bead forces then torques (force, force·length)."""

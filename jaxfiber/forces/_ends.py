@@ -28,6 +28,7 @@ from jaxtyping import Array
 
 from ..geometry import conjugate, multiply, normalize, rotate, to_rotation_vector
 from ._generalized import rotated
+from ._rows import BeadRows
 
 HOLDS = ("tethered", "pinned", "clamped")
 """Ways an end can be held (a `free` end has no constraint)."""
@@ -87,23 +88,26 @@ class EndConstraints(eqx.Module):
         q = normalize(orientations)
         return jnp.concatenate([e.residual(positions[e.bead], q[e.bead]) for e in self.ends])
 
-    def residual_and_jacobian(self, positions, orientations):
-        """$(g, J)$: $J$ `(rows, 6N)` over bead translations then lab-frame rotations (the non-slip layout), each
-        end's block by forward mode along its bead's 6 coordinates (a Python loop over at most two ends)."""
-        n = positions.shape[0]
+    def residual_and_rows(self, positions, orientations):
+        """$(g, J)$ with $J$ as one `BeadRows` per end (its rows on its one bead: translations, lab-frame
+        rotations), each end's block by forward mode along its bead's 6 coordinates (a Python loop over at most
+        two ends)."""
         q = normalize(orientations)
-        values, blocks = [], []
+        values, rows = [], []
         for e in self.ends:
             x0, q0 = positions[e.bead], q[e.bead]
             g = lambda dx, phi, e=e, x0=x0, q0=q0: e.residual(x0 + dx, rotated(phi, q0))
             zero = jnp.zeros_like(x0)
             jx, jp = jax.jacfwd(g, argnums=(0, 1))(zero, zero)
-            block = jnp.zeros((jx.shape[0], 6 * n), positions.dtype)
-            block = block.at[:, 3 * e.bead : 3 * e.bead + 3].set(jx)
-            block = block.at[:, 3 * (n + e.bead) : 3 * (n + e.bead) + 3].set(jp)
             values.append(e.residual(x0, q0))
-            blocks.append(block)
-        return jnp.concatenate(values), jnp.concatenate(blocks)
+            rows.append(BeadRows(jnp.stack([jx, jp], axis=1)[None, :, None], start=e.bead))
+        return jnp.concatenate(values), tuple(rows)
+
+    def residual_and_jacobian(self, positions, orientations):
+        """$(g, J)$: $J$ dense `(rows, 6N)` over bead translations then lab-frame rotations (the non-slip layout)."""
+        n = positions.shape[0]
+        g, rows = self.residual_and_rows(positions, orientations)
+        return g, jnp.concatenate([r.dense(n) for r in rows])
 
 
 class RigidTether(eqx.Module):

@@ -23,6 +23,7 @@ from jaxtyping import Array, Float
 
 from ..geometry import conjugate, frame_along, multiply, normalize, rotate
 from ._generalized import rotated
+from ._rows import BeadRows
 
 
 def _sqrt_quaternion(q):
@@ -63,14 +64,14 @@ class NonSlip(eqx.Module):
         g = jax.vmap(self._bond_residual)(positions[:-1], positions[1:], q[:-1], q[1:], t)
         return g.reshape(-1)
 
-    def residual_and_jacobian(self, positions, orientations):
-        """$(g, J)$ in one pass: each bond's value and 2×12 block from one reverse pass of $g_b$ (two cotangents)
-        along its two beads' translations and infinitesimal rotations, scattered into place (O(N) work).
+    def residual_and_rows(self, positions, orientations):
+        """$(g, J)$ in one pass, $J$ as its per-bond blocks (`BeadRows`, 2 rows on 2 beads per bond, O(N)): each
+        bond's value and 2×12 block from one reverse pass of $g_b$ (two cotangents) along its two beads'
+        translations and infinitesimal rotations.
 
         Reverse rather than forward mode (2 outputs, 12 inputs): measured ~20 % cheaper at N = 10, and so is
         its own reverse pass, which a trajectory gradient pays at every stage.
         """
-        n = positions.shape[0]
         q = normalize(orientations)
         t = self.tangents.astype(positions.dtype)
 
@@ -83,11 +84,14 @@ class NonSlip(eqx.Module):
             return value, jax.vmap(pullback)(jnp.eye(2, dtype=x0.dtype))
 
         g, (jx0, jx1, jp0, jp1) = jax.vmap(local)(positions[:-1], positions[1:], q[:-1], q[1:], t)
-        eye = jnp.eye(n, dtype=positions.dtype)
-        left, right = eye[:-1], eye[1:]  # (N-1, N) one-hot of each bond's beads
-        jx = jnp.einsum("bkc,bn->bknc", jx0, left) + jnp.einsum("bkc,bn->bknc", jx1, right)
-        jp = jnp.einsum("bkc,bn->bknc", jp0, left) + jnp.einsum("bkc,bn->bknc", jp1, right)
-        return g.reshape(-1), jnp.concatenate([jx.reshape(-1, 3 * n), jp.reshape(-1, 3 * n)], axis=1)
+        left, right = jnp.stack([jx0, jp0], axis=2), jnp.stack([jx1, jp1], axis=2)  # (N-1, 2, field, 3)
+        return g.reshape(-1), BeadRows(jnp.stack([left, right], axis=2), start=0)
+
+    def residual_and_jacobian(self, positions, orientations):
+        """$(g, J)$ with $J$ dense `(2(N-1), 6N)` (translations then lab-frame rotations): `residual_and_rows`
+        scattered into place."""
+        g, rows = self.residual_and_rows(positions, orientations)
+        return g, rows.dense(positions.shape[0])
 
 
 def non_slip_tangents(positions, orientations):

@@ -20,10 +20,10 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 from jaxtyping import Array, Float
 
 from ..flow import LinearFlow
+from ..forces import stack_apply, stack_transpose_apply
 from . import _linalg
 from ._assembly import (
     field_matvec,
@@ -36,6 +36,17 @@ from ._assembly import (
     pair_fields,
 )
 from ._basis import from_five, to_five
+from ._constrained import (
+    ConstrainedMotion,
+    cg_solve,
+    diagonal_constraint_solve,
+    gathered_solve,
+    grand_operator_solve,
+    grand_solve,
+    imposed_velocities,
+    no_rows,
+    operator_solve,
+)
 from ._linalg import cho_solve as cho_solve
 from ._pair import fts_fields
 
@@ -209,6 +220,31 @@ class AbstractHydrodynamics(eqx.Module):
         Used inside time integration: a failed factorisation shows as non-finite values (a reported status).
         """
 
+    def solve_constrained(
+        self, x, flow: LinearFlow, bead_radius, viscosity, forces, rows=(), offset=None
+    ) -> ConstrainedMotion:
+        r"""Bead motion for generalized forces `forces` `(6N,)` under the linear constraints $J u + c = 0$ on the
+        absolute generalized velocities $u$, enforced by Lagrange multipliers: $f + J^T\lambda$ drives the beads,
+        $\lambda = -(J M_{eff} J^T)^{-1}(J u^{free} + c)$.
+
+        `rows`: the constraint Jacobian $J$ as a tuple of `jaxfiber.forces.BeadRows` stacked in order (empty: no
+        constraint); `offset`: $c$ `(m,)` (1/time per unit of the constraint; `None`: zero). This generic version
+        forms the dense effective mobility (`linear_response`); the levels override it with solves structured by
+        their mobility. Used inside time integration: a failed factorisation shows as non-finite values.
+        """
+        n = x.shape[0]
+        response = self.linear_response(x, flow, bead_radius, viscosity)
+        u = response.velocities(forces) + imposed_velocities(flow, x)
+        lam, f = no_rows(forces), forces
+        if rows:
+            jac = jnp.concatenate([r.dense(n) for r in rows])
+            rhs = jac @ u + (0 if offset is None else offset)
+            lam = -spd_solve(jac @ response.m_eff @ jac.T, rhs, "Constraint matrix", check=False)
+            fc = jac.T @ lam
+            u, f = u + response.m_eff @ fc, forces + fc
+        einstein = self.bead_stresslets_without_unknowns(flow, n, bead_radius, viscosity, x.dtype)
+        return ConstrainedMotion(u, lam, f, response.stresslets(f, n, einstein))
+
     def bead_stresslets_without_unknowns(self, flow: LinearFlow, n, bead_radius, viscosity, dtype):
         """Stresslets of levels that have no stresslet unknowns (Einstein at free drain, zero at FT)."""
         return jnp.zeros((n, 3, 3), dtype)
@@ -245,28 +281,27 @@ class FreeDrain(AbstractHydrodynamics):
     def bead_stresslets_without_unknowns(self, flow, n, bead_radius, viscosity, dtype):
         return _einstein(flow, n, bead_radius, viscosity).astype(dtype)
 
+    def solve_constrained(self, x, flow, bead_radius, viscosity, forces, rows=(), offset=None):
+        """As `AbstractHydrodynamics.solve_constrained`, in O(N): the mobility is diagonal, so $J M J^T$ of rows
+        on consecutive beads (non-slip bonds) is block tridiagonal, solved by cyclic reduction; other rows (held
+        ends) border it and are eliminated through a small dense Schur complement."""
+        n, dtype = x.shape[0], x.dtype
+        d = self._diag(n, bead_radius, viscosity, dtype)
+        u_inf = imposed_velocities(flow, x)
+        einstein = self.bead_stresslets_without_unknowns(flow, n, bead_radius, viscosity, dtype)
+        if not rows:
+            return ConstrainedMotion(u_inf + d * forces, no_rows(forces), forces, einstein)
+        rhs = -(stack_apply(rows, u_inf + d * forces) + (0 if offset is None else offset))
+        lam = diagonal_constraint_solve(d, rows, rhs, n)
+        f = forces + stack_transpose_apply(rows, lam, n)
+        return ConstrainedMotion(u_inf + d * f, lam, f, einstein)
+
     def rigid_body(self, x, flow, bead_radius, viscosity, force, torque, check=True):
         diag = self._diag(x.shape[0], bead_radius, viscosity, x.dtype)
         solve_m = lambda b: b / diag[:, None]
         xc, w, bf, bt, _ = _rigid_body(x, flow, force, torque, solve_m, False, check)
         bs = _einstein(flow, x.shape[0], bead_radius, viscosity)
         return _rigid_result(x, xc, w, flow, bf, bt, bs)
-
-
-def _cg_tolerance(value, dtype):
-    """A CG tolerance: the given one, or 1e-12 / ~50 ulp, whichever is larger, for the dtype."""
-    return value if value is not None else max(1e-12, 50 * float(jnp.finfo(dtype).eps))
-
-
-def _cg_solve(operator_fn, b, example, rtol, atol, max_steps, throw=True):
-    rtol = _cg_tolerance(rtol, b.dtype)
-    atol = _cg_tolerance(atol, b.dtype)
-    op = lx.FunctionLinearOperator(operator_fn, jax.eval_shape(lambda: example), lx.positive_semidefinite_tag)
-    solver = lx.CG(rtol=rtol, atol=atol, max_steps=max_steps)
-    sol = lx.linear_solve(op, b, solver, throw=throw)
-    if throw:
-        return sol.value
-    return jnp.where(sol.result == lx.RESULTS.successful, sol.value, jnp.nan)
 
 
 class _Interacting(AbstractHydrodynamics):
@@ -284,7 +319,7 @@ class _Interacting(AbstractHydrodynamics):
             n = self.n_per_bead * x.shape[0]
             example = jnp.zeros(n, x.dtype)
             mv = lambda v: self.apply(x, v, bead_radius, viscosity)
-            one = lambda b: _cg_solve(mv, b, example, self.rtol, self.atol, self.max_steps, check)
+            one = lambda b: cg_solve(mv, b, example, self.rtol, self.atol, self.max_steps, check)
             return lambda bs: jax.vmap(one, in_axes=1, out_axes=1)(bs)
         m = self.matrix(x, bead_radius, viscosity)
         return lambda bs: spd_solve(m, bs, f"{self.name} mobility", check)
@@ -328,6 +363,16 @@ class ForceTorque(_Interacting):
     def linear_response(self, x, flow, bead_radius, viscosity):
         n = x.shape[0]
         return LinearResponse(self.matrix(x, bead_radius, viscosity), jnp.zeros(6 * n, x.dtype), None, None)
+
+    def solve_constrained(self, x, flow, bead_radius, viscosity, forces, rows=(), offset=None):
+        """As `AbstractHydrodynamics.solve_constrained`: $M J^T$ gathers the few columns of $M$ each row touches
+        (O(N²)), then one Cholesky of the `(m, m)` $J M J^T$; the 6N×6N $M$ itself is never factored. Matrix-free:
+        conjugate gradients on $J M J^T$ (each step one mobility product; `rtol`, `atol`, `max_steps`)."""
+        u_inf, c = imposed_velocities(flow, x), 0 if offset is None else offset
+        if self.matrix_free:
+            mv = lambda v: self.apply(x, v, bead_radius, viscosity)
+            return operator_solve(mv, u_inf, forces, rows, c, (self.rtol, self.atol, self.max_steps))
+        return gathered_solve(self.matrix(x, bead_radius, viscosity), u_inf, forces, rows, c)
 
     def solve(self, x, forces, torques, flow, bead_radius, viscosity):
         n = x.shape[0]
@@ -377,7 +422,7 @@ class ForceTorqueStresslet(_Interacting):
             app = lambda f, t, s: fts_apply_all(x, f, t, s, bead_radius, viscosity, self.chunk_size)
             _, _, e_ft = app(forces, torques, zero5)
             mss = lambda s: app(zero3, zero3, s.reshape(n, 5))[2].reshape(-1)
-            s = _cg_solve(mss, -e_inf - e_ft.reshape(-1), e_inf, self.rtol, self.atol, self.max_steps)
+            s = cg_solve(mss, -e_inf - e_ft.reshape(-1), e_inf, self.rtol, self.atol, self.max_steps)
             u, w, _ = app(forces, torques, s.reshape(n, 5))
         else:
             # Only M_ss is formed; the products with M_su, M_uu and M_us are fused multiply–reduces over the
@@ -403,6 +448,32 @@ class ForceTorqueStresslet(_Interacting):
         m_eff = m["uu"] - m["su"].T @ s_map
         m_eff = 0.5 * (m_eff + m_eff.T)
         return LinearResponse(m_eff, -(s_e @ m["su"]), -s_e, s_map)
+
+    def solve_constrained(self, x, flow, bead_radius, viscosity, forces, rows=(), offset=None):
+        r"""As `AbstractHydrodynamics.solve_constrained`, without forming the effective mobility: the bead
+        stresslets $S$ and the multipliers $\lambda$ solve one SPD system, the grand mobility's congruence
+
+        $\begin{pmatrix} M_{ss} & M_{su}J^T \\ J M_{us} & J M_{uu} J^T \end{pmatrix}
+        \begin{pmatrix} S \\ \lambda \end{pmatrix} =
+        -\begin{pmatrix} e^\infty + M_{su} f \\ J(u^\infty + M_{uu} f) + c \end{pmatrix}$
+
+        (bead rigidity and the constraints; $M J^T$ by gathering columns), by one Cholesky of size 5N + m, then
+        $u = u^\infty + M_{uu}(f + J^T\lambda) + M_{us} S$. Its Schur complement on $\lambda$ is
+        $J M_{eff} J^T$: the same answer as eliminating $S$ first. Matrix-free: conjugate gradients on the same
+        system (each step one grand-mobility product; `rtol`, `atol`, `max_steps`)."""
+        n = x.shape[0]
+        u_inf, c = imposed_velocities(flow, x), 0 if offset is None else offset
+        e_inf = jnp.tile(to_five(flow.strain_rate), n)
+        if self.matrix_free:
+
+            def grand(f, s):  # (6N,), (5N,) → M_uu f + M_us s (6N,), M_su f + M_ss s (5N,)
+                f3, t3 = f[: 3 * n].reshape(n, 3), f[3 * n :].reshape(n, 3)
+                u, w, e = fts_apply_all(x, f3, t3, s.reshape(n, 5), bead_radius, viscosity, self.chunk_size)
+                return jnp.concatenate([u.reshape(-1), w.reshape(-1)]), e.reshape(-1)
+
+            return grand_operator_solve(grand, u_inf, e_inf, forces, rows, c, (self.rtol, self.atol, self.max_steps))
+        m = fts_blocks(x, bead_radius, viscosity, ("uu", "su", "ss"))  # M_us = M_suᵀ is not formed
+        return grand_solve(m["uu"], m["su"], m["ss"], u_inf, e_inf, forces, rows, c)
 
 
 LEVELS: dict[str, type[AbstractHydrodynamics]] = {
