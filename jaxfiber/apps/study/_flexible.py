@@ -111,12 +111,16 @@ def _flexible_row(n, level, e, problem: Problem, run: BatchRun, i: int, seconds,
     last = int(np.nonzero(finite)[0][-1]) + 1 if finite.any() else 0
     ys = jax.tree.map(lambda a: a[:last], run.member_states(i, problem.y0))
     cls, meas = rh.classify_orbit(pos[:last], ok=ok)
-    r = rh.trajectory_rheology(model, ts[:last], ys)
+    # Averages start at the first save after t = 0: the perturbed start is off a stiff fiber's slow manifold and
+    # carries an elastic stress ∝ E* at t = 0 that relaxes far inside the first save interval, yet the trapezoid
+    # rule would weight it by half an interval (README "Accuracy and cost").
+    t0 = float(ts[1]) if last > 2 else float(ts[0])
+    r = rh.trajectory_rheology(model, ts[:last], ys, t_start=t0)
     window = "first_revolution"
     if r["n_periods"] < 1:  # no full revolution: average over the whole run instead (flagged)
         window = "whole_run"
         for k in ("intrinsic_viscosity", "n1", "n2"):
-            r["mean_" + k] = float(rh.period_average(ts[:last], r[k], ts[0], ts[last - 1] - ts[0], 1))
+            r["mean_" + k] = float(rh.period_average(ts[:last], r[k], t0, ts[last - 1] - t0, 1))
     row = {
         "n_beads": n,
         "hydrodynamics": level,
@@ -373,9 +377,12 @@ def study_flexible(
 
         ctx = mp.get_context("spawn")  # a forked JAX process can deadlock
         with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(True,)) as pool:
+            # Longest first (N descending, FTS before free drain): the last sweep handed out is then a short one,
+            # which balances the two workers (N = 10 first left one worker idle for 8 of 23 minutes).
+            longest_first = sorted(tasks, key=lambda t: (-t[0], t[1] != "fts"))
             futures = {
                 pool.submit(flexible_sweep_onset, *t, partial=_partial_path(out_dir, *t[:2]), **kwargs): t
-                for t in tasks
+                for t in longest_first
             }
             for f in cf.as_completed(futures):
                 merge(futures[f], f.result())
