@@ -1,5 +1,8 @@
 """Dense assembly (elementwise over `(N, N)` pair fields) and O(N)-memory matrix-free mat-vecs.
 
+The FT mat-vec is computed by matrix products of scalar pair-coefficient matrices (`_products`, issue 14); the FTS
+mat-vec and the per-pair reference of the FT one vmap the pair vector forms of `_pair` (`_rowwise`).
+
 Layout of every generalized vector and matrix here is field-major, bead-major inside a field:
 `[U_1, …, U_N, Ω_1, …, Ω_N, E_1, …, E_N]` with U, Ω 3-vectors and E (or S) 5-vectors in the basis of `_basis`.
 """
@@ -10,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from ._pair import ft_apply, fts_apply, fts_coefficients, fts_fields, geometry_fields
+from ._products import ft_products
 
 FT_FIELDS = (3, 3)
 FTS_FIELDS = (3, 3, 5)
@@ -114,13 +118,14 @@ def field_matvec(rows, columns):
 
 
 AUTO_CHUNK_PAIRS = 32768
-"""`chunk_size=None` takes min(128, max(8, AUTO_CHUNK_PAIRS // N)) target beads per batch: the per-pair temporaries
-of a batch then stay near cache size (measured, FTS on a 2-core CPU: N = 1000 / 2000 / 4000 1.6–1.9× faster than
+"""For the per-pair products (FTS, and the FT reference): `chunk_size=None` takes
+min(128, max(8, AUTO_CHUNK_PAIRS // N)) target beads per batch: the per-pair temporaries of a batch then stay near
+cache size (measured, FTS on a 2-core CPU: N = 1000 / 2000 / 4000 1.6–1.9× faster than
 batches of 128; N ≤ 300 unchanged; FT insensitive)."""
 
 
 def auto_chunk_size(n_beads: int) -> int:
-    """Target beads per batch of the matrix-free mat-vec when `chunk_size` is `None`."""
+    """Target beads per batch of the per-pair matrix-free mat-vecs when `chunk_size` is `None` (FT: `_products`)."""
     return min(128, max(8, AUTO_CHUNK_PAIRS // max(n_beads, 1)))
 
 
@@ -137,7 +142,16 @@ def _rowwise(pair_fn, x, sources, chunk_size):
 
 
 def ft_apply_all(x, forces, torques, bead_radius, viscosity, chunk_size):
-    """Matrix-free FT mat-vec: `(N,3), (N,3)` forces and torques → `(N,3), (N,3)` velocities, angular velocities."""
+    """Matrix-free FT mat-vec: `(N,3), (N,3)` forces and torques → `(N,3), (N,3)` velocities, angular velocities.
+
+    By matrix products (`_products.ft_products`; chunk_size = target beads per batch, `None`:
+    `_products.ft_chunk_size`). Measured against `ft_apply_all_pairwise` in `benchmarks/bench_mobility.py`.
+    """
+    return ft_products(x, forces, torques, bead_radius, viscosity, chunk_size)
+
+
+def ft_apply_all_pairwise(x, forces, torques, bead_radius, viscosity, chunk_size):
+    """The per-pair FT mat-vec (`_pair.ft_apply` vmapped over sources): the reference of `ft_apply_all`."""
     fn = lambda d, f, t: ft_apply(d, bead_radius, viscosity, f, t)
     return _rowwise(fn, x, (forces, torques), chunk_size)
 
