@@ -28,6 +28,14 @@ Two further parts (``--parts``), measured side by side in the same process:
   per bead pair from XLA's `cost_analysis` of the vmapped pair mat-vec, times N², over the time; the machine's
   float64 peak is estimated by a timed 2048² DGEMM (``jnp.dot``) in the same run.
 
+and ``products`` (issue 14): the matrix-free products on a straight chain at spacing 2.2a (FT N = 100, 1000, 4000;
+FTS N = 100, 1000) beside the peers' recorded figures (``PEERS``: PyStokes 2.3.2 at FT, JFSD 0.2.2 at FTS) — at FT
+the former per-pair product (``ft_apply_all_pairwise``) and the matrix-product one (``ft_apply_all``) side by side
+in one process, alternating A B A B over several rounds (min and median, `os.getloadavg()` each round), with the
+FLOP rate against a DGEMM timed in the same process; once with default threading and once with
+``OPENBLAS_NUM_THREADS=1 XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``, each in its own subprocess (``--quick``:
+N = 100 in this process only).
+
 Usage::
 
     python benchmarks/bench_mobility.py          # all parts (minutes, 2 cores)
@@ -41,6 +49,7 @@ Results are printed as a table and appended as JSON lines to
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -63,6 +72,8 @@ import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
 from jaxfiber.hydro import cho_solve, ft_apply, ft_block, fts_apply, fts_block, fts_matrix, to_five
+from jaxfiber.hydro._assembly import ft_apply_all, ft_apply_all_pairwise, fts_apply_all
+from jaxfiber.hydro._products import _ft_chunk, ft_chunk_size
 
 FULL_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
@@ -72,7 +83,20 @@ APPLY_SIZES = (100, 300, 1000, 2000, 4000)
 APPLY_QUICK = (30,)
 APPLY_DENSE_MAX_N = {"ft": 1000, "fts": 400}  # dense comparison (memory: 11N² doubles + pair blocks)
 NUMPY_REFERENCE_MAX_N = 100  # the oracle's Python double loop: ~4 ms per pair block (~40 s at N = 100)
-PARTS = ("solves", "floor", "apply")
+PARTS = ("solves", "floor", "apply", "products")
+PRODUCT_SIZES = {"ft": (100, 1000, 4000), "fts": (100, 1000)}
+PRODUCT_QUICK = {"ft": (100,), "fts": (100,)}
+PRODUCT_SPACING = 2.2  # straight chain, centre-to-centre in bead radii (the issue's configuration)
+PEER_SOURCE = "issue 14, measured on this 2-core machine, Dec 2026 (2 threads, minima, straight chain at 2.2a)"
+PEERS = {  # (level, N) → (peer, seconds): recorded constants, not measured by this script
+    ("ft", 100): ("PyStokes 2.3.2", 0.12e-3),
+    ("ft", 1000): ("PyStokes 2.3.2", 15.5e-3),
+    ("ft", 4000): ("PyStokes 2.3.2", 181e-3),
+    ("fts", 100): ("JFSD 0.2.2", 1.04e-3),
+    ("fts", 1000): ("JFSD 0.2.2", 240e-3),
+}
+ISSUE_JAXFIBER = {("ft", 100): 0.68e-3, ("ft", 1000): 88e-3, ("ft", 4000): 886e-3, ("fts", 100): 1.71e-3}
+ISSUE_JAXFIBER[("fts", 1000)] = 166e-3  # the per-pair products as quoted in the issue (same source)
 LEVELS = ("free_drain", "ft", "fts")
 # Dense limits on a 2-core CPU: the FTS matrix at N = 1000 is 11000² doubles (0.97 GB) plus
 # pair-block intermediates of several GB, and its assembly + Cholesky take tens of seconds per call.
@@ -498,6 +522,145 @@ def run_apply(level, n, repeats, env, log, peak_flops, fpp):
     return records
 
 
+def alternate(fns: dict, args, rounds: int, repeats: int):
+    """Compile each of `fns`, warm up, then `rounds` × (each fn `repeats` times, in turn): A B A B in one process.
+
+    Returns the warm-up outputs, all times per fn and the 1-min load average at the start of every round."""
+    compiled = {k: jax.jit(f).lower(*args).compile() for k, f in fns.items()}
+    outputs = {k: jax.block_until_ready(c(*args)) for k, c in compiled.items()}
+    times, loads = {k: [] for k in fns}, []
+    for _ in range(rounds):
+        loads.append(os.getloadavg()[0])
+        for k, c in compiled.items():
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(c(*args))
+                times[k].append(time.perf_counter() - t0)
+    return outputs, times, loads
+
+
+def new_ft_flops(n) -> float:
+    """XLA's flop count of the matrix-product FT mat-vec: one chunk's program × the number of chunks."""
+    m = min(ft_chunk_size(n), n)
+    y, s = jnp.zeros((m, 3)), jnp.asarray(straight_chain(n))
+    fn = lambda y, s, f, t: _ft_chunk(y, s, f, t, BEAD_RADIUS, VISCOSITY)
+    cost = jax.jit(fn).lower(y, s, s, s).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"]) * -(-n // m)
+
+
+def straight_chain(n: int) -> np.ndarray:
+    x = np.zeros((n, 3))
+    x[:, 0] = PRODUCT_SPACING * BEAD_RADIUS * (np.arange(n) - (n - 1) / 2)
+    return x
+
+
+def run_products(level, n, rounds, repeats, env, log, peak_flops, fpp):
+    """FT: former per-pair vs matrix-product mat-vec, alternating; FTS: the per-pair one; both beside the peer."""
+    x = jnp.asarray(straight_chain(n))
+    rng = np.random.default_rng(1)
+    f, t, s5 = (jnp.asarray(rng.normal(size=(n, k))) for k in (3, 3, 5))
+    if level == "ft":
+        fns = {
+            "pairwise": lambda x, f, t: ft_apply_all_pairwise(x, f, t, BEAD_RADIUS, VISCOSITY, None),
+            "matrix_products": lambda x, f, t: ft_apply_all(x, f, t, BEAD_RADIUS, VISCOSITY, None),
+        }
+        args = (x, f, t)
+    else:
+        fns = {"pairwise": lambda x, f, t, s: fts_apply_all(x, f, t, s, BEAD_RADIUS, VISCOSITY, None)}
+        args = (x, f, t, s5)
+    outputs, times, loads = alternate(fns, args, rounds, repeats)
+    err = None
+    if level == "ft":
+        got, want = (np.concatenate([np.asarray(o) for o in outputs[k]]) for k in ("matrix_products", "pairwise"))
+        err = _require(_rel_err(got, want), TOL_EXACT, f"ft N={n} matrix products vs per-pair")
+    peer, peer_s = PEERS[(level, n)]
+    records = []
+    for path, ts in times.items():
+        tm = _timing.Timing(0.0, float(np.median(ts)), min(ts), ts, None)
+        flops = fpp * n * n  # the per-pair kernel's count: the same product, so a like-for-like "effective" rate
+        extra = {}
+        if path == "matrix_products":
+            executed = new_ft_flops(n)
+            extra = {"flops_executed": executed, "gflops_per_s_executed_min": executed / tm.min_s / 1e9}
+            extra["ratio_old_over_new_min"] = min(times["pairwise"]) / tm.min_s
+            extra["ratio_old_over_new_median"] = float(np.median(times["pairwise"]) / tm.median_s)
+        rec = _record(
+            env,
+            level,
+            f"products/{path}",
+            n,
+            tm,
+            err,
+            rounds=rounds,
+            loadavg_1m_per_round=loads,
+            peer=peer,
+            peer_min_s=peer_s,
+            peer_source=PEER_SOURCE,
+            ratio_to_peer_min=tm.min_s / peer_s,
+            issue_jaxfiber_min_s=ISSUE_JAXFIBER[(level, n)],
+            flops_effective=flops,
+            gflops_per_s_effective_min=flops / tm.min_s / 1e9,
+            fraction_of_dgemm_effective=flops / tm.min_s / peak_flops,
+            **extra,
+        )
+        if "gflops_per_s_executed_min" in extra:
+            rec["fraction_of_dgemm_executed"] = extra["gflops_per_s_executed_min"] * 1e9 / peak_flops
+        records.append(rec)
+        log(rec)
+    return records
+
+
+def products_in_subprocesses(args) -> list[dict]:
+    """The products part once per threading mode, each in a fresh interpreter (the flags act at JAX start)."""
+    import subprocess
+    import tempfile
+
+    records = []
+    for single in (False, True):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "products.jsonl"
+            cmd = [sys.executable, __file__, "--parts", "products", "--products-here", "--output", str(out)]
+            cmd += ["--repeats", str(args.repeats), "--rounds", str(args.rounds), "--levels", *args.levels]
+            cmd += ["--single-thread"] if single else []
+            subprocess.run(cmd, check=True)
+            records += [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
+    return records
+
+
+def print_products(records):
+    rows = []
+    fmt = _timing.format_seconds
+    for r in records:
+        if not r["path"].startswith("products/"):
+            continue
+        single = "single" if r["xla_flags"] else "default"
+        ratio = r.get("ratio_old_over_new_min")
+        rows.append(
+            {
+                "threads": single,
+                "level": r["level"],
+                "n": r["n_beads"],
+                "path": r["path"].split("/", 1)[1],
+                "t": f"{fmt(r['min_s'])} ({fmt(r['median_s'])})",
+                "peer": f"{r['peer']} {fmt(r['peer_min_s'])}",
+                "vs": f"{r['ratio_to_peer_min']:.2f}",
+                "old": "—" if ratio is None else f"{ratio:.1f}×",
+                "eff": f"{100 * r['fraction_of_dgemm_effective']:.0f} %",
+                "exe": "—"
+                if "fraction_of_dgemm_executed" not in r
+                else f"{100 * r['fraction_of_dgemm_executed']:.0f} %",
+                "load": "/".join(f"{v:.1f}" for v in r["loadavg_1m_per_round"]),
+            }
+        )
+    if rows:
+        print("\nmatrix-free products beside the peers (min (median) over rounds × repeats, A B alternating):")
+        cols = [("threads", "threads"), ("level", "level"), ("n", "N"), ("path", "product"), ("t", "time")]
+        cols += [("peer", "peer (recorded)"), ("vs", "time/peer"), ("old", "per-pair/new")]
+        cols += [("eff", "of DGEMM (effective)"), ("exe", "of DGEMM (executed)"), ("load", "load per round")]
+        print(_timing.format_table(rows, cols))
+
+
 def print_summaries(records):
     """Side-by-side tables of the floor and apply parts (minima; medians in brackets)."""
     fmt = _timing.format_seconds
@@ -592,6 +755,10 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats per case (≥ 5 recommended)")
     parser.add_argument("--output", type=Path, default=RESULTS, help="JSON-lines file to append to")
     parser.add_argument("--no-write", action="store_true", help="print only, write no JSON lines")
+    parser.add_argument("--rounds", type=int, default=3, help="products part: A B rounds (each × --repeats)")
+    parser.add_argument(
+        "--products-here", action="store_true", help="products part in this process only (no subprocesses)"
+    )
     args = parser.parse_args(argv)
     sizes = tuple(args.sizes) if args.sizes else (QUICK_SIZES if args.quick else FULL_SIZES)
 
@@ -659,6 +826,22 @@ def main(argv=None) -> int:
         for n in apply_sizes:
             for level in apply_levels:
                 records += run_apply(level, n, args.repeats, env, log, peak, fpp[level])
+    if "products" in args.parts and apply_levels:
+        if args.products_here or args.quick:
+            peak, t_gemm = dgemm_rate(args.repeats, 1024 if args.quick else 2048)
+            env["dgemm_gflops_per_s"] = peak / 1e9
+            fpp = {lv: flops_per_pair(lv) for lv in apply_levels}
+            sizes_p = PRODUCT_QUICK if args.quick else PRODUCT_SIZES
+            for level in apply_levels:
+                for n in sizes_p[level]:
+                    records += run_products(
+                        level, n, 2 if args.quick else args.rounds, args.repeats, env, log, peak, fpp[level]
+                    )
+        else:
+            child = products_in_subprocesses(args)
+            records += child
+            for rec in child:
+                log(rec)
     total = time.perf_counter() - t0
     columns = [
         ("level", "level"),
@@ -675,6 +858,7 @@ def main(argv=None) -> int:
     for line in skipped:
         print("note:", line)
     print_summaries(records)
+    print_products(records)
     print(f"total wall time {total:.1f} s; 1-min load average at end {os.getloadavg()[0]:.2f}")
     if not args.no_write:
         _timing.append_jsonl(args.output, records)
