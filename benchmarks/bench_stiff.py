@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     records, compiled = [], set()
     for n in a.n:
         for level in a.levels:
-            period, rigid_viscosity = rigid_orbit(n, level, n_angles=128)[:2]
+            period, rigid_viscosity = rigid_orbit(n, level)[:2]
             ts = np.linspace(0.0, 1.3 * period, 53)
             rest, y0 = perturbed_initial_state(n)
             for e in a.stiffness:

@@ -55,9 +55,18 @@ def check_x64():
         )
 
 
-def rigid_orbit(n, level, n_angles=64):
+def rigid_angles(n):
+    """Quadrature angles that resolve the rigid orbit of `n` touching beads: the trapezoid error falls as
+    exp(−2M Im φ*) with Im φ* ≈ acosh(1/B)/2 ≈ 1/(2 r_e), so longer chains need more (measured at N = 30, free
+    drain: 64 angles put ⟨[η]⟩ 0.46 % and γ̇T 0.48 % off, 128 angles 1e-5, 512 < 1e-12)."""
+    return 128 if n <= 5 else 256 if n <= 10 else 512
+
+
+def rigid_orbit(n, level, n_angles=None):
     """Full-revolution period γ̇T (strain), ⟨[η]⟩ (per bead volume) and the whole quadrature of the straight rigid
-    chain of `n` touching beads tumbling in the shear plane (`jaxfiber.analysis.rigid_in_plane_orbit`)."""
+    chain of `n` touching beads tumbling in the shear plane (`jaxfiber.analysis.rigid_in_plane_orbit`), at
+    `n_angles` quadrature angles (default `rigid_angles(n)`)."""
+    n_angles = rigid_angles(n) if n_angles is None else n_angles
     o = rh.rigid_in_plane_orbit(
         straight_positions(n, 2 * BEAD_RADIUS),
         bead_radius=BEAD_RADIUS,

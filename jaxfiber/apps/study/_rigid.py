@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from ... import analysis as rh
-from ._common import LEVELS, check_x64, rigid_orbit, write_csv
+from ._common import LEVELS, check_x64, rigid_angles, rigid_orbit, write_csv
 from ._plots import plot_rigid
 
 RIGID_N = (2, 3, 5, 8, 10, 15, 20, 30)
@@ -38,8 +38,7 @@ def study_rigid(out_dir, quick: bool = False, *, n_beads=None, levels=LEVELS, n_
     rows = []
     for level in levels:
         for n in ns:
-            # trapezoid error ~ exp(−2M Im φ*), Im φ* ≈ acosh(1/B)/2 ≈ 1/(2 r_e): 512 angles give < 1e-12 to N = 30
-            m = n_angles or (128 if n <= 5 else 256 if n <= 10 else 512)
+            m = rigid_angles(n) if n_angles is None else n_angles
             t = time.perf_counter()
             o = jax.tree.map(np.asarray, rigid_orbit(n, level, n_angles=m)[2])
             re_fd = float(rh.free_drain_aspect_ratio(n))
