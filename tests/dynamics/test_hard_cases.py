@@ -348,21 +348,13 @@ def test_long_flexible_chain_in_pure_rotation_has_no_spurious_motion(level):
         assert float(jnp.abs(d.forces[name]).max()) < 1e-8, name
 
 
-@pytest.mark.parametrize("level", ["free_drain", "ft"])
-def test_long_flexible_chain_keeps_bonds_norms_and_period_over_two_rotations(level):
-    """N = 100 flexible chain co-rotating for 2 periods (~150 steps; free drain and FT, ~15 s each): end-to-end
-    angle = wt (1e-7 rad), bond lengths and quaternion norms within 2e-8, non-slip residual < 1e-7. The
-    20-period and FTS versions are `slow`."""
-    sol, model = _rotating_run(level, 2)
-    _assert_rigid_corotation(sol, model, 2)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("level", LEVELS)
-def test_long_flexible_chain_keeps_bonds_norms_and_period_over_20_rotations_slow(level):
-    """As the 2-period test over 20 periods (~1500 steps, ~9000 vector-field evaluations: measured 5 min for
-    free drain on a busy 2-core CPU; FTS at ~0.6 s per evaluation takes ~1.5 h). Bond-length and quaternion-norm
-    drift stay below 1e-8 per period (measured 4e-9 and 1.6e-9 per period, free drain)."""
+@pytest.mark.parametrize("level", ["free_drain", "ft", pytest.param("fts", marks=pytest.mark.slow)])
+def test_long_flexible_chain_keeps_bonds_norms_and_period_over_20_rotations(level):
+    """N = 100 flexible chain co-rotating for 20 periods (~1500 steps, ~9000 vector-field evaluations): end-to-end
+    angle = wt (1e-7 rad), bond lengths and quaternion norms within 2e-8, non-slip residual < 1e-7. With the
+    structured constraint solve (`solve_constrained`) this took 67 s at free drain, 172 s at FT and 366 s at FTS on
+    2 cores at a load of ~5 (before it: ~5 min at free drain, ~1.5 h at FTS). FTS is `slow` (6 min; its
+    per-evaluation path at N = 100 is checked by the pure-rotation test above, the long run by FT's)."""
     sol, model = _rotating_run(level, PERIODS)
     _assert_rigid_corotation(sol, model, PERIODS)
 

@@ -255,8 +255,9 @@ else:
     solve = lambda a, b: jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(a), True), b)
 # k independent batched solves in one program: the thunk executor may run them concurrently
 f = jax.jit(lambda ms: [jax.vmap(solve)(m, m) for m in ms])
-for _ in range(100):
+for i in range(100):
     jax.block_until_ready(f(mats))
+    print(i + 1, flush=True)  # progress: on a timeout, tells a hang (no progress) from a slow, loaded machine
 print("finished")
 """
 
@@ -266,9 +267,15 @@ def test_concurrent_batched_solves_finish(tmp_path):
     script = tmp_path / "batched_solves.py"
     script.write_text(textwrap.dedent(_CONCURRENT))
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "OPENBLAS_NUM_THREADS")}
-    ours = subprocess.run(
-        [sys.executable, str(script), "jaxfiber"], capture_output=True, text=True, timeout=300, env=env
-    )
+    # ~5 s on idle cores; default threading under a load of 5-6 (other jobs on the 2 cores) made it > 300 s
+    # without a hang, so the limit is generous and a timeout says how far it got
+    try:
+        ours = subprocess.run(
+            [sys.executable, str(script), "jaxfiber"], capture_output=True, text=True, timeout=900, env=env
+        )
+    except subprocess.TimeoutExpired as e:
+        done = (e.stdout.decode() if isinstance(e.stdout, bytes) else e.stdout or "").split()
+        pytest.fail(f"batched solves did not finish in 900 s: {done[-1] if done else 0} of 100 programs ran")
     assert ours.returncode == 0 and "finished" in ours.stdout, ours.stderr[-2000:]
     try:  # for the record only: plain jax on jaxlib 0.10 hangs here (a race; later releases fixed it)
         plain = subprocess.run(
