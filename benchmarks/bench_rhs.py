@@ -16,13 +16,14 @@ The dense levels are used up to `DENSE_MAX_N` beads, the matrix-free ones (conju
 effective mobility and the dense Jacobian, `AbstractHydrodynamics.solve_constrained`'s generic version) to 1e-10.
 Protocol as `_timing.bench`: compiled apart, one warm-up, `--repeats` timed calls, median and min (wall seconds).
 
-Threading: with `--threads both` (the default) the script runs itself twice in subprocesses, single-threaded
-(``OPENBLAS_NUM_THREADS=1``, ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``) and with the default threading, and
-prints both. Records go to ``benchmarks/results/bench_rhs.jsonl``.
+Threading: with `--threads both` (the default) the script runs itself in subprocesses, single-threaded
+(``OPENBLAS_NUM_THREADS=1``, ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``) and ``configured`` (neither variable,
+`jf.configure_cpu()` called after import, as the README and the notebooks do); `--threads all` adds ``default``
+(neither variable, no call), and prints them side by side. Records go to ``benchmarks/results/bench_rhs.jsonl``.
 
 Usage::
 
-    python benchmarks/bench_rhs.py                 # N = 10 … 1000, three levels, both threadings (~15 min)
+    python benchmarks/bench_rhs.py                 # N = 10 … 1000, three levels, single + configured (~15 min)
     python benchmarks/bench_rhs.py --quick         # N = 10, 160; vector field and floor, single-threaded (< 60 s)
     python benchmarks/bench_rhs.py --levels fts --n 40 160 400 --threads single
 """
@@ -143,6 +144,8 @@ def run_case(level, n, repeats, parts, env, log):
 
 
 def child(args) -> int:
+    if args.threads == "configured":
+        jf.configure_cpu()
     env = _timing.environment()
     env.update(
         quick=bool(args.quick), threads=args.threads, openblas_num_threads=os.environ.get("OPENBLAS_NUM_THREADS", "")
@@ -182,7 +185,13 @@ def main(argv=None) -> int:
         "--parts", nargs="+", choices=("step", "floor", "none"), help="besides the vector field (default both)"
     )
     p.add_argument("--repeats", type=int, default=None, help="timed calls per case (default 10, quick 5)")
-    p.add_argument("--threads", choices=("single", "default", "both"), default=None)
+    p.add_argument(
+        "--threads",
+        choices=("single", "configured", "default", "both", "all"),
+        default=None,
+        help="single: the two variables set; configured: none set, `jf.configure_cpu()` called (what the README and "
+        "notebooks do); default: neither; both = single + configured; all = the three (default: both; quick: single)",
+    )
     p.add_argument("--output", type=Path, default=RESULTS)
     p.add_argument("--no-write", action="store_true")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -195,11 +204,13 @@ def main(argv=None) -> int:
     if args.child:
         return child(args)
     t0 = time.perf_counter()
-    runs = ["single", "default"] if args.threads == "both" else [args.threads]
+    runs = {"both": ["single", "configured"], "all": ["single", "configured", "default"]}.get(
+        args.threads, [args.threads]
+    )
     summary = {}
     for threads in runs:
         env = dict(os.environ)
-        if threads == "default":
+        if threads in ("configured", "default"):
             for key in SINGLE:
                 env.pop(key, None)
         cmd = [sys.executable, __file__, "--child", f"--threads={threads}", "--levels", *args.levels, "--n"]
