@@ -104,7 +104,7 @@ def _band_blocks(d, band: BeadRows, n):
 
 def diagonal_constraint_solve(d, rows, rhs, n):
     r"""$\lambda$ of $J D J^T \lambda = $ `rhs` for diagonal `d` `(6N,)`, $J$ = `rows` stacked: the first band
-    (`_is_band`) by cyclic reduction, bordered by the other rows (a Schur complement of their few rows)."""
+    (`_is_band`) by block Cholesky (`_banded`), bordered by the other rows (a Schur complement of their few rows)."""
     sizes = [r.n_rows for r in rows]
     starts = [sum(sizes[:i]) for i in range(len(rows))]
     band_at = next((i for i, r in enumerate(rows) if _is_band(r)), None)

@@ -283,8 +283,8 @@ class FreeDrain(AbstractHydrodynamics):
 
     def solve_constrained(self, x, flow, bead_radius, viscosity, forces, rows=(), offset=None):
         """As `AbstractHydrodynamics.solve_constrained`, in O(N): the mobility is diagonal, so $J M J^T$ of rows
-        on consecutive beads (non-slip bonds) is block tridiagonal, solved by cyclic reduction; other rows (held
-        ends) border it and are eliminated through a small dense Schur complement."""
+        on consecutive beads (non-slip bonds) is block tridiagonal, solved by a block Cholesky in `lax.scan`
+        (`_banded`); other rows (held ends) border it and are eliminated through a small dense Schur complement."""
         n, dtype = x.shape[0], x.dtype
         d = self._diag(n, bead_radius, viscosity, dtype)
         u_inf = imposed_velocities(flow, x)
