@@ -29,12 +29,12 @@ Two further parts (``--parts``), measured side by side in the same process:
   float64 peak is estimated by a timed 2048² DGEMM (``jnp.dot``) in the same run.
 
 and ``products`` (issue 14): the matrix-free products on a straight chain at spacing 2.2a (FT N = 100, 1000, 4000;
-FTS N = 100, 1000) beside the peers' recorded figures (``PEERS``: PyStokes 2.3.2 at FT, JFSD 0.2.2 at FTS) — at FT
-the former per-pair product (``ft_apply_all_pairwise``) and the matrix-product one (``ft_apply_all``) side by side
-in one process, alternating A B A B over several rounds (min and median, `os.getloadavg()` each round), with the
-FLOP rate against a DGEMM timed in the same process; once with default threading and once with
-``OPENBLAS_NUM_THREADS=1 XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``, each in its own subprocess (``--quick``:
-N = 100 in this process only).
+FTS N = 100, 1000) beside the peers' recorded figures (``PEERS``: PyStokes 2.3.2 at FT, JFSD 0.2.2 at FTS) — the
+former per-pair products (``ft_apply_all_pairwise``, ``fts_apply_all_pairwise``) and the matrix-product ones
+(``ft_apply_all``, ``fts_apply_all``) side by side in one process, alternating A B A B over several rounds (min and
+median, `os.getloadavg()` each round), with the FLOP rate against a DGEMM timed in the same process; once with
+default threading and once with ``OPENBLAS_NUM_THREADS=1 XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``, each in its
+own subprocess (``--quick``: N = 100 in this process only).
 
 Usage::
 
@@ -72,8 +72,8 @@ import _timing  # noqa: E402
 
 import jaxfiber as jf  # noqa: E402
 from jaxfiber.hydro import cho_solve, ft_apply, ft_block, fts_apply, fts_block, fts_matrix, to_five
-from jaxfiber.hydro._assembly import ft_apply_all, ft_apply_all_pairwise, fts_apply_all
-from jaxfiber.hydro._products import _ft_chunk, ft_chunk_size
+from jaxfiber.hydro._assembly import ft_apply_all, ft_apply_all_pairwise, fts_apply_all, fts_apply_all_pairwise
+from jaxfiber.hydro._products import _ft_chunk, _fts_chunk, ft_chunk_size, fts_chunk_size
 
 FULL_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
@@ -539,12 +539,17 @@ def alternate(fns: dict, args, rounds: int, repeats: int):
     return outputs, times, loads
 
 
-def new_ft_flops(n) -> float:
-    """XLA's flop count of the matrix-product FT mat-vec: one chunk's program × the number of chunks."""
-    m = min(ft_chunk_size(n), n)
+def new_flops(level, n) -> float:
+    """XLA's flop count of the matrix-product mat-vec (FT or FTS): one chunk's program × the number of chunks."""
+    m = min(ft_chunk_size(n) if level == "ft" else fts_chunk_size(n), n)
     y, s = jnp.zeros((m, 3)), jnp.asarray(straight_chain(n))
-    fn = lambda y, s, f, t: _ft_chunk(y, s, f, t, BEAD_RADIUS, VISCOSITY)
-    cost = jax.jit(fn).lower(y, s, s, s).compile().cost_analysis()
+    if level == "ft":
+        fn = lambda y, s, f, t: _ft_chunk(y, s, f, t, BEAD_RADIUS, VISCOSITY)
+        args = (y, s, s, s)
+    else:
+        fn = lambda y, s, f, t, s5: _fts_chunk(y, s, f, t, s5, BEAD_RADIUS, VISCOSITY)
+        args = (y, s, s, s, jnp.zeros((n, 5)))
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost["flops"]) * -(-n // m)
 
@@ -556,7 +561,7 @@ def straight_chain(n: int) -> np.ndarray:
 
 
 def run_products(level, n, rounds, repeats, env, log, peak_flops, fpp):
-    """FT: former per-pair vs matrix-product mat-vec, alternating; FTS: the per-pair one; both beside the peer."""
+    """Former per-pair vs matrix-product mat-vec (FT and FTS), alternating, beside the peer's recorded figure."""
     x = jnp.asarray(straight_chain(n))
     rng = np.random.default_rng(1)
     f, t, s5 = (jnp.asarray(rng.normal(size=(n, k))) for k in (3, 3, 5))
@@ -567,13 +572,16 @@ def run_products(level, n, rounds, repeats, env, log, peak_flops, fpp):
         }
         args = (x, f, t)
     else:
-        fns = {"pairwise": lambda x, f, t, s: fts_apply_all(x, f, t, s, BEAD_RADIUS, VISCOSITY, None)}
+        fns = {
+            "pairwise": lambda x, f, t, s: fts_apply_all_pairwise(x, f, t, s, BEAD_RADIUS, VISCOSITY, None),
+            "matrix_products": lambda x, f, t, s: fts_apply_all(x, f, t, s, BEAD_RADIUS, VISCOSITY, None),
+        }
         args = (x, f, t, s5)
     outputs, times, loads = alternate(fns, args, rounds, repeats)
-    err = None
-    if level == "ft":
-        got, want = (np.concatenate([np.asarray(o) for o in outputs[k]]) for k in ("matrix_products", "pairwise"))
-        err = _require(_rel_err(got, want), TOL_EXACT, f"ft N={n} matrix products vs per-pair")
+    got, want = (
+        np.concatenate([np.asarray(o).reshape(-1) for o in outputs[k]]) for k in ("matrix_products", "pairwise")
+    )
+    err = _require(_rel_err(got, want), TOL_EXACT, f"{level} N={n} matrix products vs per-pair")
     peer, peer_s = PEERS[(level, n)]
     records = []
     for path, ts in times.items():
@@ -581,7 +589,7 @@ def run_products(level, n, rounds, repeats, env, log, peak_flops, fpp):
         flops = fpp * n * n  # the per-pair kernel's count: the same product, so a like-for-like "effective" rate
         extra = {}
         if path == "matrix_products":
-            executed = new_ft_flops(n)
+            executed = new_flops(level, n)
             extra = {"flops_executed": executed, "gflops_per_s_executed_min": executed / tm.min_s / 1e9}
             extra["ratio_old_over_new_min"] = min(times["pairwise"]) / tm.min_s
             extra["ratio_old_over_new_median"] = float(np.median(times["pairwise"]) / tm.median_s)

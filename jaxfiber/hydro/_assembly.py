@@ -1,7 +1,8 @@
 """Dense assembly (elementwise over `(N, N)` pair fields) and O(N)-memory matrix-free mat-vecs.
 
-The FT mat-vec is computed by matrix products of scalar pair-coefficient matrices (`_products`, issue 14); the FTS
-mat-vec and the per-pair reference of the FT one vmap the pair vector forms of `_pair` (`_rowwise`).
+The FT and FTS mat-vecs are computed by matrix products of scalar pair-coefficient matrices (`_products`, issue 14);
+their per-pair references (`ft_apply_all_pairwise`, `fts_apply_all_pairwise`) vmap the pair vector forms of `_pair`
+(`_rowwise`).
 
 Layout of every generalized vector and matrix here is field-major, bead-major inside a field:
 `[U_1, …, U_N, Ω_1, …, Ω_N, E_1, …, E_N]` with U, Ω 3-vectors and E (or S) 5-vectors in the basis of `_basis`.
@@ -13,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from ._pair import ft_apply, fts_apply, fts_coefficients, fts_fields, geometry_fields
-from ._products import ft_products
+from ._products import ft_products, fts_products
 
 FT_FIELDS = (3, 3)
 FTS_FIELDS = (3, 3, 5)
@@ -118,14 +119,14 @@ def field_matvec(rows, columns):
 
 
 AUTO_CHUNK_PAIRS = 32768
-"""For the per-pair products (FTS, and the FT reference): `chunk_size=None` takes
+"""For the per-pair reference products (`ft_apply_all_pairwise`, `fts_apply_all_pairwise`): `chunk_size=None` takes
 min(128, max(8, AUTO_CHUNK_PAIRS // N)) target beads per batch: the per-pair temporaries of a batch then stay near
 cache size (measured, FTS on a 2-core CPU: N = 1000 / 2000 / 4000 1.6–1.9× faster than
 batches of 128; N ≤ 300 unchanged; FT insensitive)."""
 
 
 def auto_chunk_size(n_beads: int) -> int:
-    """Target beads per batch of the per-pair matrix-free mat-vecs when `chunk_size` is `None` (FT: `_products`)."""
+    """Target beads per batch of the per-pair reference mat-vecs when `chunk_size` is `None`."""
     return min(128, max(8, AUTO_CHUNK_PAIRS // max(n_beads, 1)))
 
 
@@ -157,6 +158,15 @@ def ft_apply_all_pairwise(x, forces, torques, bead_radius, viscosity, chunk_size
 
 
 def fts_apply_all(x, forces, torques, stresslets5, bead_radius, viscosity, chunk_size):
-    """Matrix-free grand-mobility mat-vec: (F, T, S) per bead → (U, Ω, −E) per bead, S and E as 5-vectors."""
+    """Matrix-free grand-mobility mat-vec: (F, T, S) per bead → (U, Ω, −E) per bead, S and E as 5-vectors.
+
+    By matrix products (`_products.fts_products`; chunk_size = target beads per batch, `None`:
+    `_products.fts_chunk_size`). Measured against `fts_apply_all_pairwise` in `benchmarks/bench_mobility.py`.
+    """
+    return fts_products(x, forces, torques, stresslets5, bead_radius, viscosity, chunk_size)
+
+
+def fts_apply_all_pairwise(x, forces, torques, stresslets5, bead_radius, viscosity, chunk_size):
+    """The per-pair FTS mat-vec (`_pair.fts_apply` vmapped over sources): the reference of `fts_apply_all`."""
     fn = lambda d, f, t, s: fts_apply(d, bead_radius, viscosity, f, t, s)
     return _rowwise(fn, x, (forces, torques, stresslets5), chunk_size)
