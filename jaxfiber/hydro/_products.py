@@ -32,7 +32,7 @@ G_1\,(d\cdot S\cdot d)$, $Y = C\,(d\cdot T)$, $Z = Q\,(d\cdot S\cdot d) - G_1\,(
 d$ (columns $[1, s]$), Ω $\sum_\beta Y d$ ($[1, s]$) and −E $\mathrm{sym}_0\sum_\beta Z\,dd$ ($[1, s, Y_m{:}ss]$); every
 remaining term is at most quadratic in d and is expanded as above: $D_a F$, $D_c T$, $P S$ (3 + 3 + 5 columns), $B$ (T ×
 d, F × d: 12), $G_2$ ($S d$ in U, $-\mathrm{sym}_0\, d\otimes F$ in −E: 16), $H$ ($(S d)\times d$ in Ω,
-$\mathrm{sym}_0\, d\otimes(d\times T)$ in −E: 40), $T$ ($\mathrm{sym}_0\, d\otimes S d$ in −E: 28) — ten GEMMs, 135
+$\mathrm{sym}_0\, d\otimes(d\times T)$ in −E: 40), $T$ ($\mathrm{sym}_0\, d\otimes S d$ in −E: 28) — ten GEMMs, 124
 columns per chunk, with the (−E) terms accumulated as a 3×3 tensor per target and projected on the basis $Y_m$ once
 (`_basis`; $Y_m : M = Y_m : \mathrm{sym}_0 M$). The worst cancellation is then the FT one, $\epsilon (1 + 2L/r)^2$; a
 pair with $d = 0$ gives exactly the self terms ($X = Y = Z = H = Q = T = 0$ there, $P = \tfrac{9}{10} c_3$).
