@@ -28,11 +28,17 @@ stiff components and leaves the slow ones unchanged to O(h).
 **Saved states stay on the slow manifold without pinning steps to the save times.** A polynomial through a turning
 fiber cuts its chords: an interpolated state stretches the bonds by $\sim(\omega h)^4$, which at $E^* = 10^7$ is
 20× the quasi-static bond strain, and its tension (∝ $E^*$ × strain) would be wrong. `StiffHermite` interpolates by
-the cubic Hermite polynomial $\tilde y(t)$ and then relaxes its stiff part with one Newton step of the quasi-static
-balance at $\tilde y$: $y = \tilde y + (I - h\gamma J(\tilde y))^{-1} h\gamma\,(f(\tilde y) - \dot{\tilde y})$. A
-stiff component of rate $\lambda$ keeps $1/(1 + h\gamma\lambda)$ of its interpolation error; a slow one moves by
-$h\gamma$ times the interpolant's derivative error, O($h^4$) like the interpolation itself. It costs one right-hand
-side and one factorisation per saved state, against a full step (six stages of Newton) for a pinned save.
+the cubic Hermite polynomial $\tilde y(t)$ and then relaxes its stiff part: it solves the quasi-static balance
+$y = \tilde y + h\gamma\,(f(y) - \dot{\tilde y})$ by the stages' Newton iteration (same matrix, same stop, same
+implicit derivative). A stiff component of rate $\lambda$ keeps $1/(1 + h\gamma\lambda)$ of its interpolation
+error; a slow one moves by $h\gamma$ times the interpolant's derivative error, O($h^4$) like the interpolation
+itself. The iteration is needed, not only its first step: from $\tilde y$ the elastic forces are $E^*$ times the
+interpolation error, and the terms the Newton matrix leaves out (the change of the constraint projection and of
+$\dot q(\omega)$ with the state, times those forces) are then not small. Measured at N = 6, free drain,
+$E^* = 10^7$, 341 saves over 1.3 periods (110 steps): one Newton step left the stresslet of one save 2 % off and
+⟨[η]⟩ 1.7e-3 off a tight run; converged, 3.4e-4 and 2.1e-5 (`tests/integrate/test_stiff.py`). A save whose
+iteration does not converge keeps the first Newton step. It costs a few right-hand sides and factorisations per
+saved state, against a full step (six stages of Newton) for a pinned save.
 
 **Derivatives.** Each stage's Newton solve is differentiated implicitly (`jax.custom_jvp`): the tangent solves
 $(I - h\gamma\,\partial f/\partial y)\,\dot Z = \dot b + h\gamma\,\partial f/\partial\theta\,\dot\theta$ with the
@@ -40,9 +46,10 @@ $(I - h\gamma\,\partial f/\partial y)\,\dot Z = \dot b + h\gamma\,\partial f/\pa
 (`lax.custom_linear_solve`, so reverse mode transposes it), which converges at rate O($h$). So a gradient is the
 derivative of the discrete solution, whatever approximation the Newton matrix makes. Forward and reverse mode
 both work (tested with the default checkpointed adjoint and `direct`; `backsolve` is not tested), so `jax.grad`
-through a stiff trajectory and `jaxfiber.fit` do; the LU solves outside the stages (error filter, dense-output
-relaxation) are `custom_linear_solve`s in their right-hand side. All LU factorisations are
-`hydro._linalg`'s, which never issue a batched LAPACK call on CPU: a `vmap` over runs (a sweep) is safe.
+through a stiff trajectory and `jaxfiber.fit` do. A saved state's relaxation is a stage solve too; the LU solves
+outside them (error filter, the relaxation's fallback) are `custom_linear_solve`s in their right-hand side. All LU
+factorisations are `hydro._linalg`'s, which never issue a batched LAPACK call on CPU: a `vmap` over runs (a
+sweep) is safe.
 """
 
 from __future__ import annotations
@@ -167,21 +174,44 @@ def _stage_jvp(vf, jac, cfg, primals, tangents):
     return (z, fail), (dz, jnp.zeros_like(fail))
 
 
+def _flat_functions(jacobian, static, unravel):
+    """`(vf, jac)` of flat states `z` and `a = (t, arrays of (terms, args))`: the vector field and the stiff Jacobian.
+
+    `a` travels as an argument, not in the closures (the time carries tangents under a checkpointed adjoint,
+    diffrax's wrapped terms carry a traced direction, and a custom_jvp's non-differentiable arguments must not close
+    over tracers); `static` is the non-array rest of `(terms, args)` (`eqx.partition`)."""
+
+    def vf(z, a):
+        terms_, args_ = eqx.combine(a[1], static)
+        return ravel_pytree(terms_.vf(a[0], unravel(z), args_))[0]
+
+    def jac(z, a):
+        return jacobian(a[0], unravel(z), eqx.combine(a[1], static)[1])
+
+    return vf, jac
+
+
 class _Relaxation(eqx.Module):
     """The stiff relaxation of an interpolated state (module docstring); a pytree, so it travels in `dense_info`."""
 
-    vector_field: Callable = eqx.field(static=True)
     jacobian: Callable = eqx.field(static=True)
+    cfg: _Config = eqx.field(static=True)
     terms: dfx.AbstractTerm
     args: object
     hg: Array
 
     def __call__(self, t, y, y_dot):
         flat, unravel = ravel_pytree(y)
-        rate = ravel_pytree(self.vector_field(self.terms, t, unravel(flat), self.args))[0]
         flat_dot = ravel_pytree(y_dot)[0]
-        lu = _factor(lambda z, a: self.jacobian(t, unravel(z), a), flat, self.args, self.hg)
-        return unravel(flat + lu_solve(lu, self.hg * (rate - flat_dot)))
+        dynamic, static = eqx.partition((self.terms, self.args), eqx.is_array)
+        vf, jac = _flat_functions(self.jacobian, static, unravel)
+        a = (t, dynamic)
+        z, fail = _stage(vf, jac, self.cfg, flat - self.hg * flat_dot, flat, self.hg, a, jnp.zeros((), flat.dtype))
+
+        def one_newton_step(_):  # the first Newton iterate: what a failed iteration falls back to
+            return flat + lu_solve(_factor(jac, flat, a, self.hg), self.hg * (vf(flat, a) - flat_dot))
+
+        return unravel(jax.lax.cond(fail > 0, one_newton_step, lambda _: z, None))
 
 
 class StiffHermite(dfx.AbstractLocalInterpolation):
@@ -222,10 +252,6 @@ class StiffHermite(dfx.AbstractLocalInterpolation):
         return self.relax(t0, jax.tree.map(value, *parts), jax.tree.map(rate, *parts))
 
 
-def _term_vector_field(terms, t, y, args):
-    return terms.vf(t, y, args)
-
-
 class StiffESDIRK(dfx.AbstractAdaptiveSolver):
     """Kvaerno's ESDIRK 5(4) with a Newton iteration on the fiber's refreshed stiff Jacobian (module docstring).
 
@@ -264,17 +290,8 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         flat0, unravel = ravel_pytree(y0)
         cfg = _Config(self.rtol, self.atol, self.newton_tolerance, self.max_iterations, 1e-13, 40)
 
-        # `a` = (t, terms, args): they travel as arguments, not in the closures (the time carries tangents under a
-        # checkpointed adjoint, diffrax's wrapped terms carry a traced direction, and a custom_jvp's
-        # non-differentiable arguments must not close over tracers)
         dynamic, static = eqx.partition((terms, args), eqx.is_array)
-
-        def vf(z, a):
-            terms_, args_ = eqx.combine(a[1], static)
-            return ravel_pytree(terms_.vf(a[0], unravel(z), args_))[0]
-
-        def jac(z, a):
-            return self.jacobian(a[0], unravel(z), eqx.combine(a[1], static)[1])
+        vf, jac = _flat_functions(self.jacobian, static, unravel)
 
         # the six implicit stages as one `lax.scan` (compiled once, not six times: a sixth of the compile time of
         # the step and of its derivatives); rows of the tableau padded with zeros to the seven stages
@@ -295,7 +312,7 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         err = lu_solve(_factor(jac, z, (t1, dynamic), hg), h * (jnp.asarray(_TABLEAU.b_error, flat0.dtype) @ ks))
         err = jnp.where((failed > 0) | ~jnp.all(jnp.isfinite(z)), jnp.inf, err)
         y1, f1 = unravel(z), unravel(ks[-1])
-        relax = _Relaxation(_term_vector_field, self.jacobian, terms, args, hg)
+        relax = _Relaxation(self.jacobian, cfg, terms, args, hg)
         dense_info = dict(
             y0=y0,
             y1=y1,

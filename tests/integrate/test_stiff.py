@@ -61,6 +61,29 @@ def test_agrees_with_a_tight_explicit_reference():
     assert err < 1e-6, err
 
 
+def test_saved_stress_between_steps_matches_a_tight_run_at_every_save():
+    """6 beads, free drain, E* = 1e7 (tension = k_s × a strain ∝ 1/E*, so a saved state's stress is E* times its
+    error in the bonds), over 1.3 rigid periods with 341 saves, ~2.5 per step: the particle stresslet S_xy at every
+    save within 2e-3 of the largest |S_xy| of a run at rtol 1e-9, and ⟨[η]⟩ within 1e-4. Saves fall inside steps,
+    so this is the relaxation of interpolated states. Measured: 3.4e-4 and 2.1e-5 (110 steps against 368); one Newton
+    step of the relaxation (the former rule) left 2.0e-2 at one save and ⟨[η]⟩ 1.7e-3 off."""
+    from jaxfiber.apps.study._common import rigid_orbit
+
+    model, y0 = _chain(6, 1e7)
+    period = rigid_orbit(6, "free_drain", n_angles=64)[0]
+    ts = np.linspace(0.0, 1.3 * period, 341)
+    runs = [simulate(model, y0, ts, solver="stiff", rtol=r, atol=r * 1e-2) for r in (1e-6, 1e-9)]
+    assert all(r.result == dfx.RESULTS.successful for r in runs)
+    assert int(runs[0].num_steps) < 160, int(runs[0].num_steps)  # saves are mostly between steps
+    sxy = [np.asarray(jf.analysis.stresslet_series(model, r.ys)[0][:, 0, 1]) for r in runs]
+    err = np.abs(sxy[0] - sxy[1])[1:] / np.abs(sxy[1]).max()
+    assert err.max() < 2e-3, (err.max(), int(err.argmax()))
+    eta = [
+        jf.analysis.trajectory_rheology(model, ts, r.ys, t_start=float(ts[1]))["mean_intrinsic_viscosity"] for r in runs
+    ]
+    assert abs(eta[0] / eta[1] - 1) < 1e-4, eta
+
+
 def test_derivative_through_the_stiff_path_matches_central_differences():
     """d/d(log k_b) of a trajectory loss (the end-to-end vector at t = 2) of a chain at E* = 2e3 (5 beads,
     free drain) through the stiff path, in reverse mode (`jax.grad`, diffrax's default checkpointed adjoint) and in
