@@ -2,7 +2,9 @@
 
 The flexible study's chain (touching beads of radius a = 1, η = 1, simple shear γ̇ = 1, ν = 0.3, the perturbed
 start of `jaxfiber.apps.study`), integrated over one rotation period of the rigid chain (γ̇T from `rigid_orbit`,
-time units 1/γ̇; the runs last 1.3 periods so that a rotation is measured) with 52 saved states, at
+time units 1/γ̇; the runs last 1.3 periods so that a rotation is measured) with `--saves` saved states (default
+260, 200 per period: the period average of the peaked stress needs them; with 52, the quadrature alone is 3 % off
+at N = 6, E* = 1e7, and the errors against the tight run measure the sampling as much as the solver), at
 E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
 rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
 compiling, the compile time the difference; later runs of the same program once), the largest saved bond
@@ -83,6 +85,7 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, nargs="+", default=[10, 20, 30])
     p.add_argument("--levels", nargs="+", default=["free_drain", "ft", "fts"])
     p.add_argument("--stiffness", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7])
+    p.add_argument("--saves", type=int, default=260, help="saved states over the 1.3 periods (after t = 0)")
     p.add_argument("--explicit-budget", type=float, default=3e4, help="most estimated tsit5 steps to attempt")
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--gradient", action="store_true", help="also time a reverse-mode gradient through the stiff path")
@@ -100,7 +103,7 @@ def main(argv=None) -> int:
     for n in a.n:
         for level in a.levels:
             period, rigid_viscosity = rigid_orbit(n, level)[:2]
-            ts = np.linspace(0.0, 1.3 * period, 53)
+            ts = np.linspace(0.0, 1.3 * period, a.saves + 1)
             rest, y0 = perturbed_initial_state(n)
             for e in a.stiffness:
                 model, _ = flexible_model(rest, level, e)
@@ -122,6 +125,7 @@ def main(argv=None) -> int:
                         stiffness=e,
                         solver=solver,
                         ok=ok,
+                        saves=a.saves,
                         steps=int(sol.num_steps),
                         rejected=int(sol.num_rejected_steps),
                         wall_s=wall,

@@ -336,8 +336,10 @@ class ForceTorque(_Interacting):
 
     Attributes:
         matrix_free: use the O(N)-memory mat-vec (and CG for rigid-body solves) instead of dense matrices.
-        chunk_size: target beads per batch in the mat-vec (memory ∝ chunk_size·N); `None` (default):
-            min(128, max(8, 32768 // N)), measured 1.6–1.9× faster than 128 at FTS for N ≥ 1000.
+        chunk_size: target beads per batch in the matrix-product mat-vec (memory ∝ chunk_size·N); `None`
+            (default): the measured rule of the level (`hydro._products.FT_CHUNK`: all beads up to N = 128, 64 below
+            N = 2048, 32 beyond; `FTS_CHUNK`: all beads up to N = 100, 32 beyond), chosen for speed and for the
+            expansion's rounding (≤ 1e-12 of the per-pair product in float64).
         rtol, atol, max_steps: conjugate-gradient settings for matrix-free solves (`None`: 1e-12 in float64,
             ~6e-6 in float32).
     """
