@@ -138,7 +138,8 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
         model: the `FlexibleFiber` / `RigidFiber` that produced the trajectory.
         ts: `(T,)` save times. states: the saved states (leading axis T), e.g. `solution.ys`.
         shear_rate: $\dot\gamma$; default $L_{xy}$ of `model.flow`.
-        t_start: start of the averaging window (default `ts[0]`).
+        t_start: start of the averaging window (default `ts[0]`); saves before the last one at or before it do not
+            enter the averages (not even through the interpolant's slopes).
 
     Returns:
         dict (NumPy on the host): `"ts"`, `"stresslet"` `(T, 3, 3)`, `"intrinsic_viscosity"`, `"n1"`, `"n2"`,
@@ -164,8 +165,17 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
     m = np.floor((ts[-1] - t0) / period * (1 + 1e-12)) if np.isfinite(period) else 0.0
     out["n_periods"] = int(m)
     for k in ("intrinsic_viscosity", "n1", "n2"):
-        out["mean_" + k] = float(period_average(ts, out[k], t0, period)) if m >= 1 else float("nan")
+        out["mean_" + k] = _average_from(ts, out[k], t0, period) if m >= 1 else float("nan")
     return out
+
+
+def _average_from(ts, values, t_start, period) -> float:
+    """`period_average` of the saves from the last one at or before `t_start` on (host side): the saves before
+    it do not enter, not even through the interpolant's finite-difference slopes. (A stiff fiber's start, off its
+    slow manifold, has an elastic stress ∝ E*: through the slope at `ts[1]` it moved ⟨[η]⟩ of N = 6, E* = 1e7 by
+    −0.6 % with 260 saves.)"""
+    k = max(int(np.searchsorted(ts, t_start, side="right")) - 1, 0)
+    return float(period_average(ts[k:], np.asarray(values)[k:], t_start, period))
 
 
 def saved_rheology_rows(positions, hydrodynamic_forces, bead_stresslets, *, viscosity, bead_radius, shear_rate):
@@ -223,5 +233,5 @@ def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
     m = int(np.floor((ts[-1] - t0) / period * (1 + 1e-12))) if np.isfinite(period) else 0
     out = {"period": period, "n_periods": m}
     for k, v in series.items():
-        out["mean_" + k] = float(period_average(ts, np.asarray(v, float), t0, period)) if m >= 1 else float("nan")
+        out["mean_" + k] = _average_from(ts, np.asarray(v, float), t0, period) if m >= 1 else float("nan")
     return out

@@ -13,6 +13,7 @@ import pytest
 
 import jaxfiber as jf
 from jaxfiber import analysis as rh
+from jaxfiber.analysis._stress import period_summary
 from jaxfiber.apps import study as st
 from jaxfiber.cli import main
 from jaxfiber.dynamics._build import rigid_fiber
@@ -242,6 +243,23 @@ def test_period_average_and_rotation_period_on_analytic_data():
     phi = np.unwrap(np.arctan2(-np.sin(w * tt) / re, np.cos(w * tt)))
     np.testing.assert_allclose(rh.rotation_period(tt, phi), 2 * np.pi / w, rtol=1e-7)
     np.testing.assert_allclose(rh.aspect_ratio_from_period(2 * np.pi / w), re, rtol=1e-12)
+
+
+def test_average_from_a_later_start_ignores_the_saves_before_it():
+    """`period_summary(..., t_start=ts[1])` (the run summary's average) of a signal whose t = 0 save is a spike (a
+    stiff fiber's start off its slow manifold: elastic stress ∝ E*) equals the average without the spike: the saves
+    before `t_start` do not enter, not even through the interpolant's slopes (they did: the slope at ts[1] took the
+    spike, moving N = 6, E* = 1e7's ⟨[η]⟩ by −0.6 %). And it is the whole-period average of the signal."""
+    p = 7.3
+    ts = np.linspace(0.0, 30.0, 301)
+    angle = -2 * np.pi * ts / p
+    f = 1.5 + np.sin(2 * np.pi * ts / p) + 0.3 * np.cos(4 * np.pi * ts / p)
+    spiked = f.copy()
+    spiked[0] = 1e7
+    a = period_summary(ts, angle, {"f": f}, t_start=float(ts[1]))
+    b = period_summary(ts, angle, {"f": spiked}, t_start=float(ts[1]))
+    assert b["mean_f"] == pytest.approx(a["mean_f"], rel=1e-14, abs=0.0)
+    assert b["mean_f"] == pytest.approx(1.5, abs=1e-5)
 
 
 def test_orbit_constant_is_conserved_on_jeffery_orbits():
