@@ -3,8 +3,8 @@
 The flexible study's chain (touching beads of radius a = 1, η = 1, simple shear γ̇ = 1, ν = 0.3, the perturbed
 start of `jaxfiber.apps.study`), integrated over one rotation period of the rigid chain (γ̇T from `rigid_orbit`,
 time units 1/γ̇; the runs last 1.3 periods so that a rotation is measured) with `--saves` saved states (default
-260, 200 per period: the period average of the peaked stress needs them; with 52, the quadrature alone is 3 % off
-at N = 6, E* = 1e7, and the errors against the tight run measure the sampling as much as the solver), at
+260, 200 per period, so that the period average of the peaked stress is not limited by its sampling: N = 6, free
+drain, E* = 1e7 is 1.4e-4 from the rigid limit with 52 saves, 1.1e-5 with 260), at
 E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
 rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
 compiling, the compile time the difference; later runs of the same program once), the largest saved bond
