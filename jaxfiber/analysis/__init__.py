@@ -9,6 +9,7 @@ from ._kinematics import (
     jeffery_period as jeffery_period,
     orbit_constant as orbit_constant,
     period_average as period_average,
+    period_average_from as period_average_from,
     rotation_angle as rotation_angle,
     rotation_period as rotation_period,
 )

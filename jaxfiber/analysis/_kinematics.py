@@ -129,6 +129,16 @@ def period_average(ts, values, t_start, period, n_periods=None):
     return jnp.where(ok, total / jnp.where(ok, m * period, 1.0), jnp.nan)
 
 
+def period_average_from(ts, values, t_start, period, n_periods=None) -> float:
+    """`period_average` on the host of the saves from the last one at or before `t_start` on: the saves before it
+    do not enter, not even through the interpolant's finite-difference slopes. (A stiff fiber's start, off its slow
+    manifold, has an elastic stress ∝ E*: through the slope at `ts[1]` it moved ⟨[η]⟩ of N = 6, E* = 1e7 by −0.6 %
+    with 260 saves.) `ts`, `values`: NumPy; `t_start`, `period`: floats."""
+    ts = np.asarray(ts, float)
+    k = max(int(np.searchsorted(ts, t_start, side="right")) - 1, 0)
+    return float(period_average(ts[k:], np.asarray(values)[k:], t_start, period, n_periods))
+
+
 def orbit_constant(direction, aspect_ratio):
     r"""Jeffery orbit constant $C = \tan\theta\,(r_e^2\sin^2\varphi + \cos^2\varphi)^{1/2}/r_e$.
 

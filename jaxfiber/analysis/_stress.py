@@ -29,7 +29,7 @@ import numpy as np
 from ..dynamics import FlexibleFiber, RigidFiber
 from ..flow import LinearFlow
 from ..hydro import sym0
-from ._kinematics import period_average, rotation_angle, rotation_period
+from ._kinematics import period_average_from, rotation_angle, rotation_period
 
 # ----------------------------------------------------------------------------------------------------------
 # Stress
@@ -165,17 +165,8 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
     m = np.floor((ts[-1] - t0) / period * (1 + 1e-12)) if np.isfinite(period) else 0.0
     out["n_periods"] = int(m)
     for k in ("intrinsic_viscosity", "n1", "n2"):
-        out["mean_" + k] = _average_from(ts, out[k], t0, period) if m >= 1 else float("nan")
+        out["mean_" + k] = period_average_from(ts, out[k], t0, period) if m >= 1 else float("nan")
     return out
-
-
-def _average_from(ts, values, t_start, period) -> float:
-    """`period_average` of the saves from the last one at or before `t_start` on (host side): the saves before
-    it do not enter, not even through the interpolant's finite-difference slopes. (A stiff fiber's start, off its
-    slow manifold, has an elastic stress ∝ E*: through the slope at `ts[1]` it moved ⟨[η]⟩ of N = 6, E* = 1e7 by
-    −0.6 % with 260 saves.)"""
-    k = max(int(np.searchsorted(ts, t_start, side="right")) - 1, 0)
-    return float(period_average(ts[k:], np.asarray(values)[k:], t_start, period))
 
 
 def saved_rheology_rows(positions, hydrodynamic_forces, bead_stresslets, *, viscosity, bead_radius, shear_rate):
@@ -233,5 +224,5 @@ def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
     m = int(np.floor((ts[-1] - t0) / period * (1 + 1e-12))) if np.isfinite(period) else 0
     out = {"period": period, "n_periods": m}
     for k, v in series.items():
-        out["mean_" + k] = _average_from(ts, np.asarray(v, float), t0, period) if m >= 1 else float("nan")
+        out["mean_" + k] = period_average_from(ts, np.asarray(v, float), t0, period) if m >= 1 else float("nan")
     return out

@@ -119,9 +119,8 @@ def _flexible_row(n, level, e, problem: Problem, run: BatchRun, i: int, seconds,
     window = "first_revolution"
     if r["n_periods"] < 1:  # no full revolution: average over the whole run instead (flagged)
         window = "whole_run"
-        j = 1 if t0 > ts[0] else 0  # the saves before t0 stay out, slopes included (`trajectory_rheology`)
         for k in ("intrinsic_viscosity", "n1", "n2"):
-            r["mean_" + k] = float(rh.period_average(ts[j:last], r[k][j:], t0, ts[last - 1] - t0, 1))
+            r["mean_" + k] = rh.period_average_from(ts[:last], r[k], t0, ts[last - 1] - t0, 1)
     row = {
         "n_beads": n,
         "hydrodynamics": level,
