@@ -97,6 +97,21 @@ def test_self_and_coincident_exact():
     np.testing.assert_allclose(w, np.broadcast_to(0.75 * c1 / A**2 * t.sum(0), (3, 3)), rtol=1e-14)
 
 
+def _check_gradient(scalar, reference, x, h=1e-5):
+    """`jax.grad(scalar)` at the flattened positions `x` against Richardson-extrapolated central differences
+    2D(h) − D(2h) of `reference` (the same function, evaluated exactly per pair), all in one compiled program."""
+    m = x.size
+    steps = h * np.eye(m)
+    x0 = jnp.asarray(x.reshape(-1))
+    points = jnp.concatenate([x0 + steps, x0 - steps, x0 + 2 * steps, x0 - 2 * steps])
+    run = jax.jit(lambda x0, points: (jax.grad(scalar)(x0), jax.vmap(reference)(points)))
+    grad, values = run(x0, points)
+    v = values.reshape(4, m)
+    fd = 2 * (v[0] - v[1]) / (2 * h) - (v[2] - v[3]) / (4 * h)
+    assert np.all(np.isfinite(grad))
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * float(np.abs(fd).max()))
+
+
 def test_gradient_against_central_differences():
     """∂/∂x of a scalar of the product at overlapping, touching and coincident beads (one vmapped program).
 
@@ -114,17 +129,7 @@ def test_gradient_against_central_differences():
         u, w = product(xf.reshape(n, 3), jnp.asarray(f), jnp.asarray(t), A, ETA, 5)
         return jnp.sum(u * wu) + jnp.sum(w * ww)
 
-    h = 1e-5
-    steps = h * np.eye(3 * n)
-    x0 = jnp.asarray(x.reshape(-1))
-    reference = jax.vmap(lambda xf: scalar(xf, ft_apply_all_pairwise))
-    points = jnp.concatenate([x0 + steps, x0 - steps, x0 + 2 * steps, x0 - 2 * steps])
-    run = jax.jit(lambda x0, points: (jax.grad(scalar)(x0, ft_apply_all), reference(points)))
-    grad, values = run(x0, points)
-    v = values.reshape(4, 3 * n)
-    fd = 2 * (v[0] - v[1]) / (2 * h) - (v[2] - v[3]) / (4 * h)
-    assert np.all(np.isfinite(grad))
-    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * float(np.abs(fd).max()))
+    _check_gradient(lambda xf: scalar(xf, ft_apply_all), lambda xf: scalar(xf, ft_apply_all_pairwise), x)
 
 
 def test_vmap_over_position_sets():
@@ -239,17 +244,7 @@ def test_fts_gradient_against_central_differences():
         out = fts_apply_all(xf.reshape(n, 3), *loads, A, ETA, None)
         return sum(jnp.sum(o * wt) for o, wt in zip(out, weights, strict=True))
 
-    h = 1e-5
-    steps = h * np.eye(3 * n)
-    x0 = jnp.asarray(x.reshape(-1))
-    reference = jax.vmap(lambda xf: w_all @ (fts_matrix(xf.reshape(n, 3), A, ETA) @ v_all))
-    points = jnp.concatenate([x0 + steps, x0 - steps, x0 + 2 * steps, x0 - 2 * steps])
-    run = jax.jit(lambda x0, points: (jax.grad(scalar)(x0), reference(points)))
-    grad, values = run(x0, points)
-    v = values.reshape(4, 3 * n)
-    fd = 2 * (v[0] - v[1]) / (2 * h) - (v[2] - v[3]) / (4 * h)
-    assert np.all(np.isfinite(grad))
-    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * float(np.abs(fd).max()))
+    _check_gradient(scalar, lambda xf: w_all @ (fts_matrix(xf.reshape(n, 3), A, ETA) @ v_all), x)
 
 
 def test_fts_coefficient_gradients_finite_float32():
