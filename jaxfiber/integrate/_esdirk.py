@@ -22,8 +22,23 @@ early exit on the contraction rate and no divergence test, both measured to reje
 $E^* = 10^7$; holding the projected mobility over a step and refreshing only the Hessian took 38× more steps), and
 takes $k_i = (Z_i - y_0 - h\sum_{j<i} a_{ij}k_j)/(h\gamma)$ from the stage equation, not from $f(Z_i)$, whose
 stiff part would amplify the iteration's remainder by $E^*$. A stage that does not converge rejects the step (the
-controller halves it). The error estimate $h\sum_j (b_j - \hat b_j)k_j$ is filtered by $W^{-1}$, which damps its
-stiff components and leaves the slow ones unchanged to O(h).
+controller halves it). The error estimate $e = h\sum_j (b_j - \hat b_j)k_j$ is filtered by $W^{-1}$, which damps
+its stiff components and leaves the slow ones unchanged to O(h).
+
+**The step also controls the error of the elastic forces.** A stiff fiber's tension ($k_s$ × a bond strain ∝ 1/E*)
+is the algebraic variable of the stiff limit, and the stress the rheology reads is mostly tension. The ESDIRK's stage
+order (2) leaves it a relative error that shrinks with the step but not with E*, and that a state error estimate
+cannot see: behind a 0.8 % tension error at E* = 1e7 lies a strain error of 4e-8 a, far below rtol·|y|. Measured at
+N = 10, free drain, E* = 1e7, rtol 1e-6, one rotation (130 steps), against rtol 1e-10: the saved [η] 0.6 % off at
+the flip and ⟨[η]⟩ 9e-4 off; the same with the steps pinned to every save (1.2e-3: not the interpolation), with the
+Newton stop tightened to 1e-5 (4.5e-4), and at the same orientation angle (not a phase error). So the controller
+also sees $\|J e\|_{rms}$, the velocity error the estimate's elastic force would drive (its stiff part is the
+tension's error times the mobility), against `force_rtol` × the RMS velocity $\|f\|_{rms}$ + atol; it takes the
+larger of the two scaled errors. The tension's relative error then follows `force_rtol` (per save ≈ force_rtol at
+the flip); its default $\sqrt{\mathrm{rtol}}/2$ (5e-4 at rtol 1e-6) is what puts ⟨[η]⟩ within 1e-4 at the
+default tolerance. Measured at N = 10, rtol 1e-6, E* = 1e3 … 1e7, every level: ⟨[η]⟩ 4e-6 – 7e-5 and period
+1e-6 – 3.5e-6 off rtol 1e-10 (without: up to 9e-4 and 2.9e-5), at 161–269 steps (without: 115–164); at N = 20, FTS,
+E* = 1e6: 297 steps against 278, the same wall time.
 
 **Saved states stay on the slow manifold without pinning steps to the save times.** A polynomial through a turning
 fiber cuts its chords: an interpolated state stretches the bonds by $\sim(\omega h)^4$, which at $E^* = 10^7$ is
@@ -261,6 +276,8 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         rtol, atol: the step-size controller's tolerances (the Newton iteration is stopped relative to them).
         newton_tolerance: stop a stage's Newton iteration when its scaled update is below this (dimensionless).
         max_iterations: Newton iterations a stage may take before the step is rejected.
+        force_rtol: relative tolerance of the elastic forces' local error, as the velocity $J e$ it drives against
+            the RMS velocity (dimensionless; module docstring); `None`: $\sqrt{\mathrm{rtol}}/2$.
     """
 
     term_structure: ClassVar = dfx.ODETerm
@@ -270,6 +287,7 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
     atol: float = eqx.field(static=True, default=1e-8)
     newton_tolerance: float = eqx.field(static=True, default=0.03)
     max_iterations: int = eqx.field(static=True, default=15)
+    force_rtol: float | None = eqx.field(static=True, default=None)
 
     def order(self, terms):
         return 5
@@ -309,7 +327,16 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         rows = (jnp.arange(1, _STAGES), *tableau)
         (ks, failed), zs = jax.lax.scan(one_stage, (ks, jnp.zeros((), flat0.dtype)), rows)
         z = zs[-1]
-        err = lu_solve(_factor(jac, z, (t1, dynamic), hg), h * (jnp.asarray(_TABLEAU.b_error, flat0.dtype) @ ks))
+        jz = jac(z, (t1, dynamic)).astype(z.dtype)
+        e = h * (jnp.asarray(_TABLEAU.b_error, flat0.dtype) @ ks)
+        err = lu_solve(lu_factor(jax.lax.stop_gradient(jnp.eye(z.shape[0], dtype=z.dtype) - hg * jz)), e)
+        # the error of the elastic forces: J e is the velocity the local error's elastic force drives (its stiff
+        # part, the tension's error, is E* times a strain error far below rtol |y|); against force_rtol × the RMS
+        # velocity. The controller sees the larger of the two scaled errors.
+        force_rtol = 0.5 * self.rtol**0.5 if self.force_rtol is None else self.force_rtol
+        force = _rms(jz @ e, force_rtol * jnp.sqrt(jnp.mean(ks[-1] ** 2)) + self.atol)
+        state = _rms(err, self.atol + self.rtol * jnp.maximum(jnp.abs(flat0), jnp.abs(z)))
+        err = err * jnp.maximum(1.0, force / jnp.maximum(state, jnp.finfo(z.dtype).tiny))
         err = jnp.where((failed > 0) | ~jnp.all(jnp.isfinite(z)), jnp.inf, err)
         y1, f1 = unravel(z), unravel(ks[-1])
         relax = _Relaxation(self.jacobian, cfg, terms, args, hg)
