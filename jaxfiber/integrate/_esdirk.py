@@ -277,7 +277,7 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         newton_tolerance: stop a stage's Newton iteration when its scaled update is below this (dimensionless).
         max_iterations: Newton iterations a stage may take before the step is rejected.
         force_rtol: relative tolerance of the elastic forces' local error, as the velocity $J e$ it drives against
-            the RMS velocity (dimensionless; module docstring); `None`: $\sqrt{\mathrm{rtol}}/2$.
+            the RMS velocity (dimensionless; module docstring); `None`: sqrt(rtol)/2.
     """
 
     term_structure: ClassVar = dfx.ODETerm
