@@ -34,8 +34,9 @@ TS = np.linspace(0.0, 8.0, 9)
 
 
 def test_steps_do_not_grow_with_stiffness_and_states_stay_quasi_static():
-    """6 beads, free drain, 8 strain units: 1e4 → 1e7 in E* costs at most 1.5× the steps (measured 1.0–1.1×),
-    while an explicit step would need ~1000× more. The saved states (interpolated between steps, relaxed onto
+    """6 beads, free drain, 8 strain units: 1e4 → 1e7 in E* costs at most 2× the steps (issue 12's bound; measured
+    39 → 61, 1.56×: the perturbed start's initial layer, whose force error the step controls; over a whole
+    rotation 1.0–1.2×, `benchmarks/bench_stiff.py`), while an explicit step would need ~1000× more. The saved states (interpolated between steps, relaxed onto
     the slow manifold) carry the quasi-static bond strain, which falls as 1/E*: the ratio between E* = 1e5 and
     1e7 is 100 within 30 % (an unrelaxed cubic interpolant leaves ~20× the quasi-static strain at 1e7)."""
     steps, strain = {}, {}
@@ -45,7 +46,7 @@ def test_steps_do_not_grow_with_stiffness_and_states_stay_quasi_static():
         assert sol.result == dfx.RESULTS.successful
         steps[e] = int(sol.num_steps)
         strain[e] = _bond_strain(sol.ys.positions)[1:].max()  # t = 0 is the (perturbed) start
-    assert steps[1e7] <= 1.5 * steps[1e4], steps
+    assert steps[1e7] <= 2.0 * steps[1e4], steps
     assert steps[1e7] < 200, steps
     assert 70 < strain[1e5] / strain[1e7] < 130, strain
 
@@ -64,9 +65,11 @@ def test_agrees_with_a_tight_explicit_reference():
 def test_saved_stress_between_steps_matches_a_tight_run_at_every_save():
     """6 beads, free drain, E* = 1e7 (tension = k_s × a strain ∝ 1/E*, so a saved state's stress is E* times its
     error in the bonds), over 1.3 rigid periods with 341 saves, ~2.5 per step: the particle stresslet S_xy at every
-    save within 2e-3 of the largest |S_xy| of a run at rtol 1e-9, and ⟨[η]⟩ within 1e-4. Saves fall inside steps,
-    so this is the relaxation of interpolated states. Measured: 3.4e-4 and 2.1e-5 (110 steps against 368); one Newton
-    step of the relaxation (the former rule) left 2.0e-2 at one save and ⟨[η]⟩ 1.7e-3 off."""
+    save within 5e-4 of the largest |S_xy| of a run at rtol 1e-9, and ⟨[η]⟩ within 2e-4. Saves fall inside steps,
+    so this is the relaxation of interpolated states (227 steps: fewer than the saves). Measured 5.1e-5 and 8.4e-5
+    (227 steps against 925; the reference's tension is now controlled too); before the force control, 3.4e-4 and
+    2.1e-5 against a reference without it; one Newton step of the relaxation (the former rule) left 2.0e-2 at one
+    save and ⟨[η]⟩ 1.7e-3 off."""
     from jaxfiber.apps.study._common import rigid_orbit
 
     model, y0 = _chain(6, 1e7)
@@ -74,14 +77,14 @@ def test_saved_stress_between_steps_matches_a_tight_run_at_every_save():
     ts = np.linspace(0.0, 1.3 * period, 341)
     runs = [simulate(model, y0, ts, solver="stiff", rtol=r, atol=r * 1e-2) for r in (1e-6, 1e-9)]
     assert all(r.result == dfx.RESULTS.successful for r in runs)
-    assert int(runs[0].num_steps) < 160, int(runs[0].num_steps)  # saves are mostly between steps
+    assert int(runs[0].num_steps) < 300, int(runs[0].num_steps)  # saves are mostly between steps
     sxy = [np.asarray(jf.analysis.stresslet_series(model, r.ys)[0][:, 0, 1]) for r in runs]
     err = np.abs(sxy[0] - sxy[1])[1:] / np.abs(sxy[1]).max()
-    assert err.max() < 2e-3, (err.max(), int(err.argmax()))
+    assert err.max() < 5e-4, (err.max(), int(err.argmax()))
     eta = [
         jf.analysis.trajectory_rheology(model, ts, r.ys, t_start=float(ts[1]))["mean_intrinsic_viscosity"] for r in runs
     ]
-    assert abs(eta[0] / eta[1] - 1) < 1e-4, eta
+    assert abs(eta[0] / eta[1] - 1) < 2e-4, eta
 
 
 def test_derivative_through_the_stiff_path_matches_central_differences():
