@@ -36,9 +36,10 @@ TS = np.linspace(0.0, 8.0, 9)
 def test_steps_do_not_grow_with_stiffness_and_states_stay_quasi_static():
     """6 beads, free drain, 8 strain units: 1e4 → 1e7 in E* costs at most 2× the steps (issue 12's bound; measured
     39 → 61, 1.56×: the perturbed start's initial layer, whose force error the step controls; over a whole
-    rotation 1.0–1.2×, `benchmarks/bench_stiff.py`), while an explicit step would need ~1000× more. The saved states (interpolated between steps, relaxed onto
-    the slow manifold) carry the quasi-static bond strain, which falls as 1/E*: the ratio between E* = 1e5 and
-    1e7 is 100 within 30 % (an unrelaxed cubic interpolant leaves ~20× the quasi-static strain at 1e7)."""
+    rotation 1.0–1.2×, `benchmarks/bench_stiff.py`), while an explicit step would need ~1000× more. The saved
+    states (interpolated between steps, relaxed onto the slow manifold) carry the quasi-static bond strain, which
+    falls as 1/E*: the ratio between E* = 1e5 and 1e7 is 100 within 30 % (an unrelaxed cubic interpolant leaves
+    ~20× the quasi-static strain at 1e7)."""
     steps, strain = {}, {}
     for e in (1e4, 1e5, 1e7):
         model, y0 = _chain(6, e)
