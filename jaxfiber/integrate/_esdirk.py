@@ -117,8 +117,12 @@ def _rms(v, scale):
 def _factor(jac, z, args, hg):
     """LU of the Newton matrix $W = I - h\\gamma J(z)$, held fixed under differentiation (the stage derivatives
     come from the implicit function theorem with the exact Jacobian, `_stage_jvp`)."""
-    w = jnp.eye(z.shape[0], dtype=z.dtype) - hg * jac(z, args).astype(z.dtype)
-    return lu_factor(jax.lax.stop_gradient(w))
+    return _factor_matrix(jac(z, args).astype(z.dtype), hg)
+
+
+def _factor_matrix(j, hg):
+    """LU of $W = I - h\\gamma J$ from the Jacobian `j` itself (held fixed under differentiation, as in `_factor`)."""
+    return lu_factor(jax.lax.stop_gradient(jnp.eye(j.shape[0], dtype=j.dtype) - hg * j))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
@@ -329,7 +333,7 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         z = zs[-1]
         jz = jac(z, (t1, dynamic)).astype(z.dtype)
         e = h * (jnp.asarray(_TABLEAU.b_error, flat0.dtype) @ ks)
-        err = lu_solve(lu_factor(jax.lax.stop_gradient(jnp.eye(z.shape[0], dtype=z.dtype) - hg * jz)), e)
+        err = lu_solve(_factor_matrix(jz, hg), e)
         # the error of the elastic forces: J e is the velocity the local error's elastic force drives (its stiff
         # part, the tension's error, is E* times a strain error far below rtol |y|); against force_rtol × the RMS
         # velocity. The controller sees the larger of the two scaled errors.

@@ -65,7 +65,7 @@ def test_agrees_with_a_tight_explicit_reference():
 
 def test_saved_stress_between_steps_matches_a_tight_run_at_every_save():
     """6 beads, free drain, E* = 1e7 (tension = k_s × a strain ∝ 1/E*, so a saved state's stress is E* times its
-    error in the bonds), over 1.3 rigid periods with 341 saves, ~2.5 per step: the particle stresslet S_xy at every
+    error in the bonds), over 1.3 rigid periods with 341 saves, ~1.5 per step: the particle stresslet S_xy at every
     save within 5e-4 of the largest |S_xy| of a run at rtol 1e-9, and ⟨[η]⟩ within 2e-4. Saves fall inside steps,
     so this is the relaxation of interpolated states (227 steps: fewer than the saves). Measured 5.1e-5 and 8.4e-5
     (227 steps against 925; the reference's tension is now controlled too); before the force control, 3.4e-4 and
