@@ -23,7 +23,8 @@ $E^* = 10^7$; holding the projected mobility over a step and refreshing only the
 takes $k_i = (Z_i - y_0 - h\sum_{j<i} a_{ij}k_j)/(h\gamma)$ from the stage equation, not from $f(Z_i)$, whose
 stiff part would amplify the iteration's remainder by $E^*$. A stage that does not converge rejects the step (the
 controller halves it). The error estimate $e = h\sum_j (b_j - \hat b_j)k_j$ is filtered by $W^{-1}$, which damps
-its stiff components and leaves the slow ones unchanged to O(h).
+its stiff components and leaves the slow ones unchanged to O(h); $W$ is the last stage's last Newton matrix (its
+Jacobian at the iterate before the converged one, at $t_1$), which the stage returns.
 
 **The step also controls the error of the elastic forces.** A stiff fiber's tension ($k_s$ × a bond strain ∝ 1/E*)
 is the algebraic variable of the stiff limit, and the stress the rheology reads is mostly tension. The ESDIRK's stage
@@ -62,13 +63,24 @@ $(I - h\gamma\,\partial f/\partial y)\,\dot Z = \dot b + h\gamma\,\partial f/\pa
 derivative of the discrete solution, whatever approximation the Newton matrix makes. Forward and reverse mode
 both work (tested with the default checkpointed adjoint and `direct`; `backsolve` is not tested), so `jax.grad`
 through a stiff trajectory and `jaxfiber.fit` do. A saved state's relaxation is a stage solve too; the LU solves
-outside them (error filter, the relaxation's fallback) are `custom_linear_solve`s in their right-hand side. All LU
+outside them (the error filter) are `custom_linear_solve`s in their right-hand side. All LU
 factorisations are `hydro._linalg`'s, which never issue a batched LAPACK call on CPU: a `vmap` over runs (a
 sweep) is safe.
+
+**Compile time.** Each call site of the vector field or the Jacobian is compiled anew (XLA inlines them), and the
+derivative programs repeat each site in their tangent and transposed forms. So the program holds one Jacobian per
+Newton loop: the loop returns its last Jacobian, which the error filter, the force error and the tangent solve's
+preconditioner reuse, and a saved state's failed relaxation falls back to the first iterate the loop kept, not to a
+Newton step of its own. Measured side by side at N = 5, free drain, 3 saves, one core each, against a Jacobian
+evaluated again at the error estimate, in the tangent rule and in the fallback (`benchmarks/README.md`, session 11):
+the forward solve 1.5 MB of StableHLO instead of 2.3 MB, traced in 6.0–6.5 s instead of 8.1–9.4 s and compiled in
+16–18 s instead of 28–29 s; its reverse-mode gradient 7.1 MB instead of 11.0 MB, traced in 43 s instead of 94 s and
+compiled in 144 s instead of 186 s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import ClassVar
@@ -108,51 +120,53 @@ class _Config(eqx.Module):
     max_iterations: int = eqx.field(static=True)
     refinement_tolerance: float = eqx.field(static=True)
     max_refinements: int = eqx.field(static=True)
+    fallback_first: bool = eqx.field(static=True, default=False)
 
 
 def _rms(v, scale):
     return jnp.sqrt(jnp.mean((v / scale) ** 2))
 
 
-def _factor(jac, z, args, hg):
-    """LU of the Newton matrix $W = I - h\\gamma J(z)$, held fixed under differentiation (the stage derivatives
-    come from the implicit function theorem with the exact Jacobian, `_stage_jvp`)."""
-    return _factor_matrix(jac(z, args).astype(z.dtype), hg)
-
-
 def _factor_matrix(j, hg):
-    """LU of $W = I - h\\gamma J$ from the Jacobian `j` itself (held fixed under differentiation, as in `_factor`)."""
+    """LU of the Newton matrix $W = I - h\\gamma J$, held fixed under differentiation (the stage derivatives come from
+    the implicit function theorem with the exact Jacobian, `_stage_jvp`)."""
     return lu_factor(jax.lax.stop_gradient(jnp.eye(j.shape[0], dtype=j.dtype) - hg * j))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
 def _stage(vf, jac, cfg: _Config, base, z0, hg, args, skip):
-    """Solve $Z = $ `base` $+ h\\gamma f(Z)$ by Newton from `z0`; returns `(Z, failed)` (`failed` 1.0 or 0.0).
-    `skip` > 0 (an earlier stage of the step failed, so the step is rejected anyway): no iteration, failed.
+    """Solve $Z = $ `base` $+ h\\gamma f(Z)$ by Newton from `z0`; returns `(Z, failed, J)`: `failed` 1.0 or 0.0, `J`
+    the Jacobian at the last Newton iterate but one (what the error filter and the derivative's preconditioner
+    reuse, so that the program holds one Jacobian per Newton loop; zero tangent). `skip` > 0 (an earlier stage of
+    the step failed, so the step is rejected anyway): no iteration, failed, `J` = 0. A failed iteration returns
+    `z0` or, with `cfg.fallback_first`, its first iterate.
 
     (`vf` and `jac` at the same iterate share their mobility and constraint factorisation: XLA merges the common
     work, measured 2.2 ms for both against 1.0 + 1.9 ms apart at N = 20 FTS.)"""
 
     def cond(c):
-        _, k, done, fail, _ = c
-        return ~done & ~fail
+        return ~c[2] & ~c[3]
 
     def body(c):
-        z, k, _, _, prev = c
-        dz = -lu_solve(_factor(jac, z, args, hg), z - base - hg * vf(z, args))
+        z, k, _, _, _, _, first = c
+        j = jac(z, args).astype(z.dtype)
+        dz = -lu_solve(_factor_matrix(j, hg), z - base - hg * vf(z, args))
         z = z + dz
         nrm = _rms(dz, cfg.atol + cfg.rtol * jnp.abs(z))
         # converged when the update is small. (Stopping earlier on the contraction, Hairer & Wanner IV.8, was
         # measured to leave enough error in the stiff components to triple the rejected steps at E* = 1e7.)
         done = nrm < cfg.newton_tolerance
         fail = ~done & ((k + 1 >= cfg.max_iterations) | ~jnp.isfinite(nrm))
-        return z, k + 1, done, fail, nrm
+        return z, k + 1, done, fail, nrm, j, jnp.where(k == 0, z, first)
 
+    n = z0.shape[0]
     inf = jnp.asarray(jnp.inf, z0.dtype)
-    z, _, _, fail, _ = jax.lax.while_loop(cond, body, (z0, 0, False, skip > 0, inf))
+    init = (z0, 0, False, skip > 0, inf, jnp.zeros((n, n), z0.dtype), z0)
+    z, _, _, fail, _, j, first = jax.lax.while_loop(cond, body, init)
     # a failed stage (its step is rejected) returns the finite guess, not the diverged iterate: the discarded step's
     # derivatives are multiplied by zero, and zero times a non-finite Jacobian would be NaN in reverse mode
-    return jnp.where(fail, z0, z), fail.astype(z.dtype)
+    z = jnp.where(fail, first if cfg.fallback_first else z0, z)
+    return z, fail.astype(z.dtype), jax.lax.stop_gradient(j)
 
 
 def _refinement(lu, trans, cfg: _Config):
@@ -179,10 +193,10 @@ def _refinement(lu, trans, cfg: _Config):
 def _stage_jvp(vf, jac, cfg, primals, tangents):
     base, z0, hg, args, skip = primals
     d_base, _, d_hg, d_args, _ = tangents
-    z, fail = _stage(vf, jac, cfg, base, z0, hg, args, skip)
+    z, fail, j = _stage(vf, jac, cfg, base, z0, hg, args, skip)
     fz, df = jax.jvp(lambda a: vf(z, a), (args,), (d_args,))
     rhs = d_base + d_hg * fz + hg * df
-    lu = _factor(jac, z, args, hg)
+    lu = _factor_matrix(j, hg)  # the last Newton matrix, as the refinement's preconditioner
 
     def matvec(v):
         return v - hg * jax.jvp(lambda y: vf(y, args), (z,), (v,))[1]
@@ -190,7 +204,7 @@ def _stage_jvp(vf, jac, cfg, primals, tangents):
     dz = jax.lax.custom_linear_solve(
         matvec, rhs, solve=_refinement(lu, 0, cfg), transpose_solve=_refinement(lu, 1, cfg)
     )
-    return (z, fail), (dz, jnp.zeros_like(fail))
+    return (z, fail, j), (dz, jnp.zeros_like(fail), jnp.zeros_like(j))
 
 
 def _flat_functions(jacobian, static, unravel):
@@ -225,12 +239,9 @@ class _Relaxation(eqx.Module):
         dynamic, static = eqx.partition((self.terms, self.args), eqx.is_array)
         vf, jac = _flat_functions(self.jacobian, static, unravel)
         a = (t, dynamic)
-        z, fail = _stage(vf, jac, self.cfg, flat - self.hg * flat_dot, flat, self.hg, a, jnp.zeros((), flat.dtype))
-
-        def one_newton_step(_):  # the first Newton iterate: what a failed iteration falls back to
-            return flat + lu_solve(_factor(jac, flat, a, self.hg), self.hg * (vf(flat, a) - flat_dot))
-
-        return unravel(jax.lax.cond(fail > 0, one_newton_step, lambda _: z, None))
+        # a failed iteration falls back to its first iterate (cfg.fallback_first)
+        z, _, _ = _stage(vf, jac, self.cfg, flat - self.hg * flat_dot, flat, self.hg, a, jnp.zeros((), flat.dtype))
+        return unravel(z)
 
 
 class StiffHermite(dfx.AbstractLocalInterpolation):
@@ -322,16 +333,19 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         tableau = jax.tree.map(lambda v: jnp.asarray(v, flat0.dtype), (_A, _PREDICTOR, _C))
 
         def one_stage(carry, rows):
-            ks, failed = carry
+            ks, failed, _ = carry
             i, a, p, c = rows
             base = flat0 + h * (a @ ks)
-            z, fail = _stage(vf, jac, cfg, base, flat0 + h * (p @ ks), hg, (t0 + c * h, dynamic), failed)
-            return (ks.at[i].set((z - base) / hg), jnp.maximum(failed, fail)), z
+            z, fail, j = _stage(vf, jac, cfg, base, flat0 + h * (p @ ks), hg, (t0 + c * h, dynamic), failed)
+            return (ks.at[i].set((z - base) / hg), jnp.maximum(failed, fail), j), z
 
         rows = (jnp.arange(1, _STAGES), *tableau)
-        (ks, failed), zs = jax.lax.scan(one_stage, (ks, jnp.zeros((), flat0.dtype)), rows)
+        n = flat0.shape[0]
+        carry = (ks, jnp.zeros((), flat0.dtype), jnp.zeros((n, n), flat0.dtype))
+        (ks, failed, jz), zs = jax.lax.scan(one_stage, carry, rows)
         z = zs[-1]
-        jz = jac(z, (t1, dynamic)).astype(z.dtype)
+        # jz: the Jacobian at the last stage's last Newton iterate but one (its time is t1): the program evaluates
+        # no further Jacobian for the error estimate
         e = h * (jnp.asarray(_TABLEAU.b_error, flat0.dtype) @ ks)
         err = lu_solve(_factor_matrix(jz, hg), e)
         # the error of the elastic forces: J e is the velocity the local error's elastic force drives (its stiff
@@ -343,7 +357,7 @@ class StiffESDIRK(dfx.AbstractAdaptiveSolver):
         err = err * jnp.maximum(1.0, force / jnp.maximum(state, jnp.finfo(z.dtype).tiny))
         err = jnp.where((failed > 0) | ~jnp.all(jnp.isfinite(z)), jnp.inf, err)
         y1, f1 = unravel(z), unravel(ks[-1])
-        relax = _Relaxation(self.jacobian, cfg, terms, args, hg)
+        relax = _Relaxation(self.jacobian, dataclasses.replace(cfg, fallback_first=True), terms, args, hg)
         dense_info = dict(
             y0=y0,
             y1=y1,
