@@ -83,7 +83,7 @@ print("observed at t =", save_times[-1], "; solver steps:", int(solution.num_ste
 # %% [markdown]
 # ## The fit
 #
-# We start three times too stiff, $k_b = 60$, and fit with L-BFGS (`optax.lbfgs` with its zoom line search) in log
+# We start three times too stiff, $k_b = 60$, and fit with L-BFGS (`optax.lbfgs` and a line search) in log
 # space. `loss="final_shape"` compares the last saved bead positions with the observation after removing both
 # centroids, as a mean squared residual in units of $a^2$. The progress bar on stderr shows the loss, the gradient
 # norm and $k_b$ as the iterations go (L-BFGS is also the default optimizer; it is named here for the reader).

@@ -106,11 +106,12 @@ def fit(
             $k_s$ and $k_b$). `load_scale` (dimensionless, starting at 1) multiplies every force and torque of the
             loads on chosen beads (`[loads]`); the fitted scene holds the scaled `loads.force` and `loads.torque`.
         loss: one of `LOSSES` (table above).
-        optimizer: `"lbfgs"` (default, as README.md recommends: `optax.lbfgs` with its zoom line search;
-            `learning_rate` None lets the line search choose the step) or `"adam"` (`optax.adam`, default learning
-            rate 0.1 per unit log-parameter; one objective evaluation per update, no line-search program to
-            compile).
-        learning_rate: step size per unit log-parameter (dimensionless); `None`: the optimizer's default.
+        optimizer: `"lbfgs"` (default, as README.md recommends: the `optax.lbfgs` direction with a weak Wolfe line
+            search whose trials call the compiled objective; `learning_rate` is its first trial step, None: 1) or
+            `"adam"` (`optax.adam`, default learning rate 0.1 per unit log-parameter; one objective evaluation per
+            update).
+        learning_rate: step size per unit log-parameter (dimensionless; L-BFGS: the line search's first trial);
+            `None`: the optimizer's default.
         max_iterations: most optimizer updates.
         tolerance: the fit has converged when the gradient norm with respect to the log-parameters
             (dimensionless) is at most `tolerance`, or when an update lowered the loss by less than `tolerance`

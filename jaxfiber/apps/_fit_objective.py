@@ -12,7 +12,10 @@ The module-level programs, compiled once per (model structure, loss, target shap
 * `objective(log_k, objective)`: the dimensionless loss and its gradient with respect to `log_k` (all rows), by
   `jax.value_and_grad` through `simulate`;
 * `adam_step`: one `optax.adam` update (a tiny program);
-* `lbfgs_step`: one `optax.lbfgs` update with its zoom line search, which evaluates the loss inside the program.
+* `lbfgs_direction`: the L-BFGS search direction (`optax.lbfgs` without its line search; a tiny program). The line
+  search (`weak_wolfe_search`) runs in Python on `objective`, so a fit compiles the simulation's gradient once:
+  optax's zoom line search inside the step's program compiled it a second time (measured: two compilations of
+  5-7 min each for a stiff FTS fiber).
 
 Each is wrapped in `eqx.debug.assert_max_traces(max_traces=None)`: nothing is forbidden (another structure traces
 anew), but `eqx.debug.get_num_traces` counts the traces, which `FitResult.n_traces` and the tests read.
@@ -25,6 +28,7 @@ shares its program. Only this module imports optax.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import equinox as eqx
 import jax
@@ -156,16 +160,48 @@ def adam_step(theta, state, grad, learning_rate):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)
-def lbfgs_step(theta, state, value, grad, problem: FitObjective, matrix, offset, learning_rate):
-    """One L-BFGS update with optax's zoom line search; the line search evaluates the loss in the program."""
-    fn = lambda th: problem.loss_value(offset + matrix @ th)
-    updates, state = optax.lbfgs(learning_rate=learning_rate).update(
-        grad, state, theta, value=value, grad=grad, value_fn=fn
-    )
-    return optax.apply_updates(theta, updates), state
+def lbfgs_direction(theta, state, grad):
+    """The L-BFGS search direction $-H g$ at `theta` with gradient `grad` (`optax.scale_by_lbfgs`; the memory takes
+    the difference from the previous call's iterate and gradient). A tiny program: the line search runs outside."""
+    return _LBFGS.update(grad, state, theta)
 
 
-PROGRAMS = (objective, adam_step, lbfgs_step)
+_LBFGS = optax.lbfgs(learning_rate=None, linesearch=None)
+"""L-BFGS without its line search: `update` returns the direction $-H g$ (memory 10, first step scaled to a unit
+ball, `scale_init_precond`)."""
+
+_C1, _C2, _TRIALS = 1e-4, 0.9, 30
+"""The line search's sufficient decrease and curvature constants (weak Wolfe conditions) and its most trials."""
+
+
+def weak_wolfe_search(evaluate, theta, value, grad, direction, step):
+    """A step along `direction` that satisfies the weak Wolfe conditions, by bracketing and bisection (Lewis &
+    Overton 2013): a trial that does not lower the loss enough (or fails: non-finite loss or gradient) caps the step,
+    one whose slope is still steeply downhill raises the floor; the step doubles until capped, then bisects.
+
+    Every trial is one call of `evaluate` (the compiled `objective`), so the line search compiles nothing of its own
+    and its trials return the gradient the next iteration needs. `step`: the first trial step (1 for L-BFGS, whose
+    direction carries its scale). Returns `(theta, value, grad, found)`; when no trial satisfies both conditions,
+    the last one that lowered the loss enough (`found` False), or the start if none did."""
+    value, slope = float(value), float(jnp.vdot(grad, direction))
+    if not slope < 0:  # not a descent direction (a spoiled memory): steepest descent instead
+        direction, slope = -grad, -float(jnp.vdot(grad, grad))
+    lo, hi, best = 0.0, math.inf, (theta, value, grad)
+    for _ in range(_TRIALS):
+        trial = theta + step * direction
+        v, g = evaluate(trial)
+        v = float(v)
+        if not (math.isfinite(v) and bool(jnp.all(jnp.isfinite(g)))) or v > value + _C1 * step * slope:
+            hi = step
+        elif float(jnp.vdot(g, direction)) < _C2 * slope:
+            lo, best = step, (trial, v, g)
+        else:
+            return trial, v, g, True
+        step = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * step
+    return (*best, False)
+
+
+PROGRAMS = (objective, adam_step, lbfgs_direction)
 """The module's compiled programs, each counting its traces (`eqx.debug.get_num_traces`)."""
 
 
@@ -210,14 +246,12 @@ class _Adam(_Stepper):
 
 class _Lbfgs(_Stepper):
     def start(self, theta) -> None:
-        self.state = _strong(optax.lbfgs(learning_rate=self.learning_rate).init(theta))
+        self.state = _strong(_LBFGS.init(theta))
 
     def step(self, theta, value, grad):
-        args = (self.problem, self.matrix, self.offset, self.learning_rate)
-        theta, self.state = lbfgs_step(theta, self.state, value, grad, *args)
-        value, grad = optax.tree.get(self.state, "value"), optax.tree.get(self.state, "grad")
-        if not (bool(jnp.isfinite(value)) and bool(jnp.all(jnp.isfinite(grad)))):
-            value, grad = self.evaluate(theta)  # value_and_grad_from_state's rule: recompute when not stored/finite
+        direction, self.state = lbfgs_direction(theta, self.state, grad)
+        first = 1.0 if self.learning_rate is None else float(self.learning_rate)
+        theta, value, grad, _ = weak_wolfe_search(self.evaluate, theta, value, grad, direction, first)
         return theta, value, grad
 
 

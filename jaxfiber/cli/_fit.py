@@ -44,7 +44,7 @@ def add_parser(sub) -> None:
         "--optimizer",
         default=DEFAULT_OPTIMIZER,
         choices=OPTIMIZERS,
-        help="lbfgs (optax L-BFGS with a zoom line search, as README.md recommends) or adam "
+        help="lbfgs (optax L-BFGS direction, weak Wolfe line search; as README.md recommends) or adam "
         f"(default: {DEFAULT_OPTIMIZER})",
     )
     p.add_argument("--iterations", type=int, default=100, help="most optimizer updates (default: 100)")
@@ -52,7 +52,7 @@ def add_parser(sub) -> None:
         "--learning-rate",
         type=float,
         default=None,
-        help="step per unit log-parameter (default: adam 0.1; lbfgs: chosen by the line search)",
+        help="step per unit log-parameter (default: adam 0.1; lbfgs: the line search's first trial, 1)",
     )
     p.add_argument(
         "--tolerance",

@@ -56,7 +56,7 @@ def trajectory(scene):
 def traces():
     """Traces so far of each compiled program of the fit (`eqx.debug.get_num_traces`)."""
     programs = {"objective": _fit_objective.objective, "adam": _fit_objective.adam_step}
-    programs["lbfgs"] = _fit_objective.lbfgs_step
+    programs["lbfgs"] = _fit_objective.lbfgs_direction
     return {name: eqx.debug.get_num_traces(f) for name, f in programs.items()}
 
 
