@@ -9,10 +9,9 @@ E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
 rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
 compiling, the compile time the difference; later runs of the same program once), the largest saved bond
 strain (t > 0), the errors of the rotation period and of ⟨[η]⟩ (`jaxfiber.analysis.trajectory_rheology`)
-against a tight run of the same path (rtol 1e-9), and their differences from the rigid-body limit (the straight
-chain's orbit, `rigid_orbit`; they fall as 1/E*). An
-explicit run is skipped where its estimated step count (3.3/λ_max per step, `integrate._auto`) exceeds
-`--explicit-budget` steps.
+against a tight run of the same path (rtol 1e-9, `--reference-rtol`), and their differences from the rigid-body
+limit (the straight chain's orbit, `rigid_orbit`; they fall as 1/E*). An explicit run is skipped where its
+estimated step count (3.3/λ_max per step, `integrate._auto`) exceeds `--explicit-budget` steps.
 
 Usage::
 
@@ -22,7 +21,8 @@ Usage::
     python benchmarks/bench_stiff.py --quick         # N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference
     python benchmarks/bench_stiff.py --n 10 --levels free_drain --stiffness 1e3 1e4 1e5 1e6 1e7
 
-Results are printed and appended as JSON lines to ``benchmarks/results/bench_stiff.jsonl``.
+Results are printed and appended as JSON lines to ``benchmarks/results/bench_stiff.jsonl``, each as soon as it is
+measured (an interrupted run keeps its finished records); the PNG is redrawn at the end from every record in it.
 """
 
 from __future__ import annotations
@@ -87,19 +87,22 @@ def main(argv=None) -> int:
     p.add_argument("--stiffness", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7])
     p.add_argument("--saves", type=int, default=260, help="saved states over the 1.3 periods (after t = 0)")
     p.add_argument("--explicit-budget", type=float, default=3e4, help="most estimated tsit5 steps to attempt")
+    p.add_argument(
+        "--reference-rtol", type=float, default=1e-9, help="rtol of the tight reference (its atol is rtol/100)"
+    )
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--gradient", action="store_true", help="also time a reverse-mode gradient through the stiff path")
     p.add_argument("--plot-only", action="store_true", help="redraw the PNG from every record in the JSONL file")
     a = p.parse_args(argv)
     if a.plot_only:
-        import json
-
-        with open(RESULTS) as fh:
-            _plot([json.loads(line) for line in fh if line.strip()], RESULTS.with_suffix(".png"))
+        _plot(_read_records(), RESULTS.with_suffix(".png"))
         return 0
     if a.quick:
         a.n, a.levels, a.stiffness = [6], ["free_drain"], [1e3, 1e5, 1e7]
     records, compiled = [], set()
+    # the commit and machine as the run starts; each record is appended as soon as it is measured, so that an
+    # interrupted run (the N = 100 row takes hours) keeps what it has
+    env = None if a.no_write else environment()
     for n in a.n:
         for level in a.levels:
             period, rigid_viscosity = rigid_orbit(n, level)[:2]
@@ -110,7 +113,7 @@ def main(argv=None) -> int:
                 explicit_steps = relaxation_rate(model) * period / 3.3
                 ref = None
                 if not a.quick:
-                    ref_sol, _, _ = _run(model, y0, ts, "stiff", 1e-9, 1e-11)
+                    ref_sol, _, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
                     ref = _observables(model, ts, ref_sol)
                 for solver in ("tsit5", "stiff"):
                     if solver == "tsit5" and explicit_steps > a.explicit_budget:
@@ -135,6 +138,7 @@ def main(argv=None) -> int:
                         max_bond_strain=obs[2],
                     )
                     if ref is not None:
+                        rec["reference_rtol"] = a.reference_rtol
                         rec["period_error"] = abs(obs[0] - ref[0]) / abs(ref[0])
                         rec["viscosity_error"] = abs(obs[1] - ref[1]) / abs(ref[1])
                     # the rigid-body limit (quadrature over the orbit of the straight chain, `rigid_orbit`): the
@@ -142,6 +146,8 @@ def main(argv=None) -> int:
                     rec["rigid_period_difference"] = (obs[0] - period) / period
                     rec["rigid_viscosity_difference"] = (obs[1] - rigid_viscosity) / rigid_viscosity
                     records.append(rec)
+                    if env is not None:
+                        append_jsonl(RESULTS, [{**rec, **env}])
                     errs = (
                         f" period err {rec['period_error']:.1e} [η] err {rec['viscosity_error']:.1e}"
                         if ref is not None
@@ -162,11 +168,18 @@ def main(argv=None) -> int:
     _summary(records, a.n, a.levels)
     if a.gradient:
         records.append(_gradient_cost())
-    if not a.no_write:
-        env = environment()
-        append_jsonl(RESULTS, [{**r, **env} for r in records])
-        _plot(records, RESULTS.with_suffix(".png"))
+        if env is not None:
+            append_jsonl(RESULTS, [{**records[-1], **env}])
+    if env is not None:
+        _plot(_read_records(), RESULTS.with_suffix(".png"))  # every session's records, the newest per point
     return 0
+
+
+def _read_records():
+    import json
+
+    with open(RESULTS) as fh:
+        return [json.loads(line) for line in fh if line.strip()]
 
 
 def _summary(records, ns, levels):
@@ -246,29 +259,34 @@ def _key(r):
 
 
 def _plot(records, path):
-    """Wall time per rotation against E*, one panel per level, a line per (N, solver)."""
+    """Wall time per rotation against E*, one panel per level (each with its legend), a line per (N, solver). Where
+    several records share a point (N, level, solver, E*: runs of several sessions), the newest is drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [r for r in records if r.get("kind") != "gradient" and r.get("ok")]
+    newest = {}
+    for r in records:  # appended in time order: a later record of the same point replaces an earlier one
+        if r.get("kind") != "gradient" and r.get("ok"):
+            newest[(*_key(r), r["stiffness"])] = r
+    runs = list(newest.values())
     levels = sorted({r["level"] for r in runs}, key=["free_drain", "ft", "fts"].index)
     if not levels:
         return
     fig, axes = plt.subplots(1, len(levels), figsize=(4.2 * len(levels), 3.6), squeeze=False, sharey=True)
     for ax, level in zip(axes[0], levels, strict=True):
-        for n in sorted({r["n_beads"] for r in runs}):
+        for color, n in enumerate(sorted({r["n_beads"] for r in runs})):  # one colour per N in every panel
             for solver, style in (("stiff", "o-"), ("tsit5", "s--")):
                 key = (n, level, solver)
                 pts = sorted((r["stiffness"], r["wall_s"]) for r in runs if _key(r) == key)
                 if pts:
-                    ax.loglog(*zip(*pts, strict=True), style, label=f"N={n} {solver}")
+                    ax.loglog(*zip(*pts, strict=True), style, color=f"C{color}", label=f"N={n} {solver}")
         ax.set_title(level)
         ax.set_xlabel("E* = E/(ηγ̇)")
         ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
     axes[0][0].set_ylabel("wall time per run (s, compile apart)")
-    axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
