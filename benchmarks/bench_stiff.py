@@ -4,7 +4,9 @@ The flexible study's chain (touching beads of radius a = 1, η = 1, simple shear
 start of `jaxfiber.apps.study`), integrated over one rotation period of the rigid chain (γ̇T from `rigid_orbit`,
 time units 1/γ̇; the runs last 1.3 periods so that a rotation is measured) with `--saves` saved states (default
 260, 200 per period, so that the period average of the peaked stress is not limited by its sampling: N = 6, free
-drain, E* = 1e7 is 1.4e-4 from the rigid limit with 52 saves, 1.1e-5 with 260), at
+drain, E* = 1e7 is 1.4e-4 from the rigid limit with 52 saves, 1.1e-5 with 260; longer chains flip in a smaller
+part of the period, and there 200 per period are too few for the rigid-limit comparison: the rigid chain's own
+[η] sampled so errs by up to 1.3e-3 at N = 30 and 25 % at N = 100, benchmarks/README.md), at
 E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
 rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
 compiling, the compile time the difference; later runs of the same program once), the largest saved bond
@@ -16,7 +18,7 @@ estimated step count (3.3/λ_max per step, `integrate._auto`) exceeds `--explici
 Usage::
 
     python benchmarks/bench_stiff.py                 # N = 10, 20, 30 at free drain, FT, FTS; E* = 1e3 … 1e7 (hours)
-    python benchmarks/bench_stiff.py --n 100 --levels ft
+    python benchmarks/bench_stiff.py --n 100 --levels ft --no-reference   # ~15 min per E* on one core
     python benchmarks/bench_stiff.py --plot-only      # the PNG from all recorded runs (several processes' records)
     python benchmarks/bench_stiff.py --quick         # N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference
     python benchmarks/bench_stiff.py --n 10 --levels free_drain --stiffness 1e3 1e4 1e5 1e6 1e7
@@ -90,12 +92,30 @@ def main(argv=None) -> int:
     p.add_argument(
         "--reference-rtol", type=float, default=1e-9, help="rtol of the tight reference (its atol is rtol/100)"
     )
+    p.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="skip the tight reference (then only the rigid-body limit is compared; N = 100 needs this on 2 cores)",
+    )
+    p.add_argument(
+        "--reference-only",
+        action="store_true",
+        help="run only the tight references and record them (kind 'reference'), for --errors to join later",
+    )
+    p.add_argument(
+        "--errors",
+        action="store_true",
+        help="print the errors of recorded runs against recorded references of the same N, level, E* and saves",
+    )
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--gradient", action="store_true", help="also time a reverse-mode gradient through the stiff path")
     p.add_argument("--plot-only", action="store_true", help="redraw the PNG from every record in the JSONL file")
     a = p.parse_args(argv)
     if a.plot_only:
         _plot(_read_records(), RESULTS.with_suffix(".png"))
+        return 0
+    if a.errors:
+        _joined_errors(_read_records())
         return 0
     if a.quick:
         a.n, a.levels, a.stiffness = [6], ["free_drain"], [1e3, 1e5, 1e7]
@@ -112,9 +132,30 @@ def main(argv=None) -> int:
                 model, _ = flexible_model(rest, level, e)
                 explicit_steps = relaxation_rate(model) * period / 3.3
                 ref = None
-                if not a.quick:
+                if not (a.quick or a.no_reference):
+                    t0 = time.perf_counter()
                     ref_sol, _, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
                     ref = _observables(model, ts, ref_sol)
+                    if a.reference_only:
+                        rec = dict(
+                            kind="reference",
+                            n_beads=n,
+                            level=level,
+                            stiffness=e,
+                            saves=a.saves,
+                            reference_rtol=a.reference_rtol,
+                            ok=bool(ref_sol.result == dfx.RESULTS.successful),
+                            steps=int(ref_sol.num_steps),
+                            rejected=int(ref_sol.num_rejected_steps),
+                            wall_s=time.perf_counter() - t0,  # compile included
+                            period=ref[0],
+                            intrinsic_viscosity=ref[1],
+                            max_bond_strain=ref[2],
+                        )
+                        print(f"N={n:3d} {level:10s} E*={e:.0e} reference {rec}", flush=True)
+                        if env is not None:
+                            append_jsonl(RESULTS, [{**rec, **env}])
+                        continue
                 for solver in ("tsit5", "stiff"):
                     if solver == "tsit5" and explicit_steps > a.explicit_budget:
                         print(f"N={n:3d} {level:10s} E*={e:.0e} tsit5 skipped (~{explicit_steps:.0f} steps)")
@@ -173,6 +214,26 @@ def main(argv=None) -> int:
     if env is not None:
         _plot(_read_records(), RESULTS.with_suffix(".png"))  # every session's records, the newest per point
     return 0
+
+
+def _joined_errors(records):
+    """Errors of every recorded run that has none (`--no-reference`) against the newest recorded reference of the
+    same N, level, E* and saves (`--reference-only`; the same code is assumed: compare the records' `git_sha`)."""
+    refs = {}
+    for r in records:
+        if r.get("kind") == "reference" and r.get("ok"):
+            refs[(r["n_beads"], r["level"], r["stiffness"], r["saves"])] = r
+    for r in records:
+        ref = refs.get((r["n_beads"], r["level"], r["stiffness"], r.get("saves")))
+        if r.get("kind") is None and r.get("ok") and ref is not None:
+            pe = abs(r["period"] - ref["period"]) / abs(ref["period"])
+            ve = abs(r["intrinsic_viscosity"] - ref["intrinsic_viscosity"]) / abs(ref["intrinsic_viscosity"])
+            print(
+                f"N={r['n_beads']:3d} {r['level']:10s} E*={r['stiffness']:.0e} {r['solver']:5s} "
+                f"({r.get('git_sha', '?')[:7]} vs reference rtol {ref['reference_rtol']:g} "
+                f"{ref.get('git_sha', '?')[:7]}):"
+                f" period err {pe:.1e} [η] err {ve:.1e}"
+            )
 
 
 def _read_records():
@@ -268,7 +329,7 @@ def _plot(records, path):
 
     newest = {}
     for r in records:  # appended in time order: a later record of the same point replaces an earlier one
-        if r.get("kind") != "gradient" and r.get("ok"):
+        if r.get("kind") is None and r.get("ok"):  # neither a gradient nor a reference record
             newest[(*_key(r), r["stiffness"])] = r
     runs = list(newest.values())
     levels = sorted({r["level"] for r in runs}, key=["free_drain", "ft", "fts"].index)
