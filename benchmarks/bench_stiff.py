@@ -133,8 +133,7 @@ def main(argv=None) -> int:
                 explicit_steps = relaxation_rate(model) * period / 3.3
                 ref = None
                 if not (a.quick or a.no_reference):
-                    t0 = time.perf_counter()
-                    ref_sol, _, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
+                    ref_sol, ref_wall, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
                     ref = _observables(model, ts, ref_sol)
                     if a.reference_only:
                         rec = dict(
@@ -147,7 +146,7 @@ def main(argv=None) -> int:
                             ok=bool(ref_sol.result == dfx.RESULTS.successful),
                             steps=int(ref_sol.num_steps),
                             rejected=int(ref_sol.num_rejected_steps),
-                            wall_s=time.perf_counter() - t0,  # compile included
+                            wall_s=ref_wall,  # one untimed-apart run: compile included
                             period=ref[0],
                             intrinsic_viscosity=ref[1],
                             max_bond_strain=ref[2],
