@@ -8,8 +8,8 @@ drain, E* = 1e7 is 1.4e-4 from the rigid limit with 52 saves, 1.1e-5 with 260; l
 part of the period, and there 200 per period are too few for the rigid-limit comparison: the rigid chain's own
 [η] sampled so errs by up to 1.3e-3 at N = 30 and 25 % at N = 100, benchmarks/README.md), at
 E* = E/(ηγ̇) by decades. For each (N, level, E*, solver): steps,
-rejected steps, wall time of the run (compile apart: a program's first run is made twice, the first call
-compiling, the compile time the difference; later runs of the same program once), the largest saved bond
+rejected steps, wall time of the run (compile apart: before a program's first run, a zero-duration probe of
+the same shapes is run twice, the compile time the difference; every run is made once), the largest saved bond
 strain (t > 0), the errors of the rotation period and of ⟨[η]⟩ (`jaxfiber.analysis.trajectory_rheology`)
 against a tight run of the same path (rtol 1e-9, `--reference-rtol`), and their differences from the rigid-body
 limit (the straight chain's orbit, `rigid_orbit`; they fall as 1/E*). An explicit run is skipped where its
@@ -54,21 +54,27 @@ RESULTS = REPO_ROOT / "benchmarks" / "results" / "bench_stiff.jsonl"
 
 def _run(model, y0, ts, solver, rtol, atol, compiled: set | None = None):
     """One solve: `(solution, wall s, compile s)`. The first solve of a program (`compiled` lacks its key: the
-    level, N, solver and tolerances, since models of one structure share one program) is run twice, the first
-    call compiling; later ones once, their compile time 0. `compiled=None`: run once, untimed (a reference)."""
+    level, N, solver and tolerances, since models of one structure share one program) is preceded by a probe of
+    zero duration (every save time at 0: the same shapes, so the same program) run twice; the compile time is the
+    difference of the two probes, and the run itself is made once (an N = 100 rotation takes most of an hour, and
+    running it twice to time the compile doubled that). Later runs of the same program: compile time 0.
+    `compiled=None`: run once, untimed apart (a reference: compile included)."""
     key = (model.hydrodynamics.name, y0.positions.shape[0], solver, rtol, atol)
-    t0 = time.perf_counter()
-    sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
-    jax.block_until_ready(sol.ys)
-    first = time.perf_counter() - t0
-    if compiled is None or key in compiled:
-        return sol, first, 0.0
-    compiled.add(key)
-    t0 = time.perf_counter()
-    sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
-    jax.block_until_ready(sol.ys)
-    wall = time.perf_counter() - t0
-    return sol, wall, max(first - wall, 0.0)
+
+    def solve(times):
+        t0 = time.perf_counter()
+        sol = simulate(model, y0, times, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
+        jax.block_until_ready(sol.ys)
+        return sol, time.perf_counter() - t0
+
+    compile_s = 0.0
+    if compiled is not None and key not in compiled:
+        compiled.add(key)
+        probe = np.zeros_like(ts)
+        first = solve(probe)[1]
+        compile_s = max(first - solve(probe)[1], 0.0)
+    sol, wall = solve(ts)
+    return sol, wall, compile_s
 
 
 def _observables(model, ts, sol):
