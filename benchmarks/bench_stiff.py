@@ -53,19 +53,19 @@ RESULTS = REPO_ROOT / "benchmarks" / "results" / "bench_stiff.jsonl"
 
 
 def _run(model, y0, ts, solver, rtol, atol, compiled: set | None = None):
-    """One solve: `(solution, wall s, compile s)`. The first solve of a program (`compiled` lacks its key: the
-    level, N, solver and tolerances, since models of one structure share one program) is preceded by a probe of
-    zero duration (every save time at 0: the same shapes, so the same program) run twice; the compile time is the
-    difference of the two probes, and the run itself is made once (an N = 100 rotation takes most of an hour, and
-    running it twice to time the compile doubled that). Later runs of the same program: compile time 0.
-    `compiled=None`: run once, untimed apart (a reference: compile included)."""
+    """One solve: `(solution, wall s, compile s, process CPU s)`. The first solve of a program (`compiled` lacks
+    its key: the level, N, solver and tolerances, since models of one structure share one program) is preceded by
+    a probe of zero duration (every save time at 0: the same shapes, so the same program) run twice; the compile
+    time is the difference of the two probes, and the run itself is made once (an N = 100 rotation takes most of
+    an hour, and running it twice to time the compile doubled that). Later runs of the same program: compile
+    time 0. `compiled=None`: run once, untimed apart (a reference: compile included)."""
     key = (model.hydrodynamics.name, y0.positions.shape[0], solver, rtol, atol)
 
     def solve(times):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = simulate(model, y0, times, solver=solver, rtol=rtol, atol=atol, max_steps=2_000_000)
         jax.block_until_ready(sol.ys)
-        return sol, time.perf_counter() - t0
+        return sol, time.perf_counter() - t0, time.process_time() - c0
 
     compile_s = 0.0
     if compiled is not None and key not in compiled:
@@ -73,18 +73,20 @@ def _run(model, y0, ts, solver, rtol, atol, compiled: set | None = None):
         probe = np.zeros_like(ts)
         first = solve(probe)[1]
         compile_s = max(first - solve(probe)[1], 0.0)
-    sol, wall = solve(ts)
-    return sol, wall, compile_s
+    sol, wall, cpu = solve(ts)
+    return sol, wall, compile_s, cpu
 
 
 def _observables(model, ts, sol):
-    """Period, ⟨[η]⟩ and the largest saved bond strain of a run. The average starts at the first save after t = 0:
-    the perturbed start is not on the slow manifold (its bends relax in 8πηa³/k_b ≪ a save interval), and its
-    elastic stress, ∝ E*, would add 1/(2 × saves per period) of it to the average (+31 % at N = 6, E* = 1e7)."""
+    """Period, ⟨[η]⟩, the largest saved bond strain and the largest angle change between saves (rad; above 0.5
+    the flip is coarsely sampled, `analysis._kinematics.COARSE_ANGLE_STEP`) of a run. The average starts at the
+    first save after t = 0: the perturbed start is not on the slow manifold (its bends relax in 8πηa³/k_b ≪ a save
+    interval), and its elastic stress, ∝ E*, would add 1/(2 × saves per period) of it to the average (+31 % at
+    N = 6, E* = 1e7)."""
     r = analysis.trajectory_rheology(model, np.asarray(ts), sol.ys, t_start=float(ts[1]))
     x = np.asarray(sol.ys.positions)
     strain = np.abs(np.linalg.norm(np.diff(x[1:], axis=-2), axis=-1) / 2 - 1).max()
-    return float(r["period"]), float(r["mean_intrinsic_viscosity"]), float(strain)
+    return float(r["period"]), float(r["mean_intrinsic_viscosity"]), float(strain), float(r["max_angle_step"])
 
 
 def main(argv=None) -> int:
@@ -139,7 +141,7 @@ def main(argv=None) -> int:
                 explicit_steps = relaxation_rate(model) * period / 3.3
                 ref = None
                 if not (a.quick or a.no_reference):
-                    ref_sol, ref_wall, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
+                    ref_sol, ref_wall, _, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
                     ref = _observables(model, ts, ref_sol)
                     if a.reference_only:
                         rec = dict(
@@ -156,6 +158,7 @@ def main(argv=None) -> int:
                             period=ref[0],
                             intrinsic_viscosity=ref[1],
                             max_bond_strain=ref[2],
+                            max_angle_step=ref[3],
                         )
                         print(f"N={n:3d} {level:10s} E*={e:.0e} reference {rec}", flush=True)
                         if env is not None:
@@ -165,9 +168,9 @@ def main(argv=None) -> int:
                     if solver == "tsit5" and explicit_steps > a.explicit_budget:
                         print(f"N={n:3d} {level:10s} E*={e:.0e} tsit5 skipped (~{explicit_steps:.0f} steps)")
                         continue
-                    sol, wall, compile_s = _run(model, y0, ts, solver, 1e-6, 1e-8, compiled)
+                    sol, wall, compile_s, cpu = _run(model, y0, ts, solver, 1e-6, 1e-8, compiled)
                     ok = bool(sol.result == dfx.RESULTS.successful)
-                    obs = _observables(model, ts, sol) if ok else (np.nan,) * 3
+                    obs = _observables(model, ts, sol) if ok else (np.nan,) * 4
                     rec = dict(
                         n_beads=n,
                         level=level,
@@ -178,10 +181,14 @@ def main(argv=None) -> int:
                         steps=int(sol.num_steps),
                         rejected=int(sol.num_rejected_steps),
                         wall_s=wall,
+                        # process CPU time of the run: single-threaded, what the wall time would be on a core to
+                        # itself (a loaded core inflates the wall time, not this)
+                        cpu_s=cpu,
                         compile_s=compile_s,
                         period=obs[0],
                         intrinsic_viscosity=obs[1],
                         max_bond_strain=obs[2],
+                        max_angle_step=obs[3],
                     )
                     if ref is not None:
                         rec["reference_rtol"] = a.reference_rtol
