@@ -139,6 +139,23 @@ def period_average_from(ts, values, t_start, period, n_periods=None) -> float:
     return float(period_average(ts[k:], np.asarray(values)[k:], t_start, period, n_periods))
 
 
+COARSE_ANGLE_STEP = 0.5
+"""rad: the largest in-plane angle change between saves above which a period average is flagged as coarsely
+sampled. The stress is a smooth function of the orientation and peaks in the flip, where the angle changes fastest,
+so it is the angle that the saves must resolve. The rigid chain's exact orbit sampled uniformly in time
+(benchmarks/flip_sampling.py, free drain) errs in ⟨[η]⟩ by ≤ 4e-5 at a largest step of 0.22–0.44 rad (N = 10, 20 at
+200 saves per period), 1.3e-3 at 0.67 rad (N = 30), 3 % at 1.1 rad and 25 % at 2.2 rad (N = 100)."""
+
+
+def max_angle_step(ts, angle, t_start) -> float:
+    """The largest |Δφ| (rad) between consecutive saves from the last one at or before `t_start` on (host, NumPy):
+    above `COARSE_ANGLE_STEP` the flip is coarsely sampled and the period averages of the stress are not to be
+    trusted to 1e-4 (save more often). NaN with fewer than two saves in the window."""
+    ts, angle = np.asarray(ts, float), np.asarray(angle, float)
+    k = max(int(np.searchsorted(ts, t_start, side="right")) - 1, 0)
+    return float(np.max(np.abs(np.diff(angle[k:])))) if angle.size - k >= 2 else float("nan")
+
+
 def orbit_constant(direction, aspect_ratio):
     r"""Jeffery orbit constant $C = \tan\theta\,(r_e^2\sin^2\varphi + \cos^2\varphi)^{1/2}/r_e$.
 

@@ -29,7 +29,7 @@ import numpy as np
 from ..dynamics import FlexibleFiber, RigidFiber
 from ..flow import LinearFlow
 from ..hydro import sym0
-from ._kinematics import period_average_from, rotation_angle, rotation_period
+from ._kinematics import max_angle_step, period_average_from, rotation_angle, rotation_period
 
 # ----------------------------------------------------------------------------------------------------------
 # Stress
@@ -145,7 +145,10 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
         dict (NumPy on the host): `"ts"`, `"stresslet"` `(T, 3, 3)`, `"intrinsic_viscosity"`, `"n1"`, `"n2"`,
         `"angle"` `(T,)` (unwrapped in-plane angle of the end-to-end vector, rad), `"period"` (time of the first
         full revolution after `t_start`, NaN if the run is shorter), `"n_periods"` (whole periods averaged) and
-        `"mean_intrinsic_viscosity"`, `"mean_n1"`, `"mean_n2"` (averages over whole periods; NaN without one).
+        `"mean_intrinsic_viscosity"`, `"mean_n1"`, `"mean_n2"` (averages over whole periods; NaN without one) and
+        `"max_angle_step"` (rad: the largest angle change between saves in the window; above
+        `COARSE_ANGLE_STEP` = 0.5 rad the flip is coarsely sampled and the averages can be off by more than 1e-4 (tens
+        of per cent at 2 rad), `analysis._kinematics.COARSE_ANGLE_STEP`).
     """
     gamma = shear_rate_of(model.flow) if shear_rate is None else shear_rate
     if float(gamma) == 0.0:
@@ -166,6 +169,7 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
     out["n_periods"] = int(m)
     for k in ("intrinsic_viscosity", "n1", "n2"):
         out["mean_" + k] = period_average_from(ts, out[k], t0, period) if m >= 1 else float("nan")
+    out["max_angle_step"] = max_angle_step(ts, angle, t0)
     return out
 
 
@@ -215,8 +219,10 @@ def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
         ts: `(T,)` save times. angle: `(T,)` unwrapped in-plane angle (rad). series: name → `(T,)` values.
 
     Returns:
-        `{"period", "n_periods", "mean_<name>"...}`: the first full revolution after `t_start` (NaN if none),
-        the number of whole periods in the saves and the average over them (NaN without one).
+        `{"period", "n_periods", "mean_<name>"..., "max_angle_step"}`: the first full revolution after
+        `t_start` (NaN if none), the number of whole periods in the saves, the average over them (NaN without
+        one), and the largest angle change between saves (rad; above 0.5 the flip is coarsely sampled,
+        `trajectory_rheology`).
     """
     ts = np.asarray(ts, float)
     t0 = float(ts[0]) if t_start is None else float(t_start)
@@ -225,4 +231,5 @@ def period_summary(ts, angle, series: dict, *, t_start=None) -> dict:
     out = {"period": period, "n_periods": m}
     for k, v in series.items():
         out["mean_" + k] = period_average_from(ts, np.asarray(v, float), t0, period) if m >= 1 else float("nan")
+    out["max_angle_step"] = max_angle_step(ts, angle, t0)
     return out

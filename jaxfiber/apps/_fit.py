@@ -125,7 +125,8 @@ def fit(
 
     Returns:
         `FitResult`. A simulation that fails during the fit (non-finite loss) stops it with `converged=False`
-        and the last good parameters.
+        and the last good parameters; so does an L-BFGS line search that finds no lower loss (its `status` says
+        which).
 
     Raises:
         ValueError: unknown parameter / loss / optimizer / adjoint, a parameter whose term (or loads) is absent, a bad
@@ -245,6 +246,13 @@ def _iterate(setup: _Setup, optimizer, lr, max_iterations: int, tolerance: float
             history.converged, history.status = stop
             return history
         theta, value, grad = stepper.step(theta, value, grad)
+        if stepper.stalled:
+            history.status = (
+                f"the line search found no lower loss along the L-BFGS direction at iterate {k} (gradient norm "
+                f"{gn:.3g} > tolerance {tolerance:g}): the loss is flat to round-off there, or the simulation "
+                "is not accurate enough for this tolerance; loosen `tolerance` or tighten the scene's rtol/atol"
+            )
+            return history
         k += 1
 
 

@@ -224,6 +224,7 @@ class _Stepper:
     offset: jax.Array
     learning_rate: jax.Array | None
     state: object = None
+    stalled: bool = False  # the last step's line search found no lower loss (L-BFGS only)
 
     default_learning_rate = None
 
@@ -251,8 +252,11 @@ class _Lbfgs(_Stepper):
     def step(self, theta, value, grad):
         direction, self.state = lbfgs_direction(theta, self.state, grad)
         first = 1.0 if self.learning_rate is None else float(self.learning_rate)
-        theta, value, grad, _ = weak_wolfe_search(self.evaluate, theta, value, grad, direction, first)
-        return theta, value, grad
+        new, new_value, new_grad, found = weak_wolfe_search(self.evaluate, theta, value, grad, direction, first)
+        # no trial lowered the loss enough: the search returned the start, and the fit must not read the unchanged
+        # loss as convergence (`_iterate` stops with `converged=False`, naming this)
+        self.stalled = not found and new is theta
+        return new, new_value, new_grad
 
 
 STEPPERS = {"adam": _Adam, "lbfgs": _Lbfgs}

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ..analysis import aspect_ratio_from_period, classify_orbit, orbit_constant
+from ..analysis._kinematics import COARSE_ANGLE_STEP
 from ..analysis._stress import period_summary
 from ..io import TrajectoryFile
 from ..scene import Scene
@@ -22,8 +24,8 @@ def rheology_summary(f: TrajectoryFile, shear_rate: float) -> dict | None:
     Returns:
         None without the intrinsic series (no shear, L_xy = 0); with fewer than two saved states NaN
             figures, `n_periods` 0 and `"n_saved"`; else `period_summary`'s `{"period" (time), "n_periods",
-            "mean_*" (1)}`, with a period also `"effective_aspect_ratio"` and `"orbit_constant"` (1), for flexible
-            fibers `"orbit_class"`, and `"shear_rate"` (1/time).
+            "mean_*" (1), "max_angle_step" (rad)}`, with a period also `"effective_aspect_ratio"` and
+            `"orbit_constant"` (1), for flexible fibers `"orbit_class"`, and `"shear_rate"` (1/time).
     """
     n = len(f)
     if "intrinsic_viscosity" not in f:
@@ -72,12 +74,21 @@ def format_rheology(r: dict | None) -> str:
             f"(series intrinsic_viscosity, n1, n2 are in the file){orbit}"
         )
     orbit = f"orbit class {r['orbit_class']}; " if "orbit_class" in r else ""
-    return (
+    text = (
         f"  rotation period T = {r['period']:.6g} (γ̇T = {r['period'] * r['shear_rate']:.6g}, Jeffery r_e = "
         f"{r['effective_aspect_ratio']:.4g}, orbit constant C = {r['orbit_constant']:.4g}); {orbit}over "
         f"{r['n_periods']} period(s): <[η]> = {r['mean_intrinsic_viscosity']:.6g}, "
         f"<[N1]> = {r['mean_n1']:.6g}, <[N2]> = {r['mean_n2']:.6g}"
     )
+    step = r.get("max_angle_step", float("nan"))
+    if step > COARSE_ANGLE_STEP:
+        saves = max(2, math.ceil(step / COARSE_ANGLE_STEP))
+        text += (
+            f"\n  warning: the saves sample the flip coarsely (the angle turns up to {step:.2g} rad between saves, "
+            f"> {COARSE_ANGLE_STEP} rad), so the averages can be off by more than 1e-4 (by tens of per cent at "
+            f"2 rad); save at least {saves}× as often (time.save_interval) for averages to ~1e-4"
+        )
+    return text
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +109,9 @@ class RunResult:
             (time, 1, 1, 1, 1/time; NaN where the run holds no full revolution), with a period also
             `"effective_aspect_ratio"` (Jeffery r_e from γ̇T = 2π(r_e + 1/r_e)) and `"orbit_constant"`
             (Jeffery C of the initial end-to-end direction; inf in the shear plane), and for flexible
-            fibers `"orbit_class"` (Forgacs–Mason class of the saved shapes, `classify_orbit`).
+            fibers `"orbit_class"` (Forgacs–Mason class of the saved shapes, `classify_orbit`), and
+            `"max_angle_step"` (rad, the largest angle change between saves; the summary warns above 0.5, where
+            the flip is sampled too coarsely for the averages to be good to 1e-4).
         solver: the solver run (what `"auto"` stood for); solver_choice: why `"auto"` picked it (the estimated
             stiffness ratio), `""` when the scene named the solver.
     """

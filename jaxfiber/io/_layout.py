@@ -70,7 +70,7 @@ DIMENSIONS = {
 
 _LABELS = {"xyz": ("x", "y", "z"), "quaternion": ("w", "x", "y", "z"), "row": ("x", "y", "z"), "col": ("x", "y", "z")}
 _LABEL_UNITS = {"bead": "1 (bead index, from 0)", "xyz": "component", "quaternion": "component"}
-SUMMARY_ATTRS = ("effective_aspect_ratio", "orbit_constant", "orbit_class")
+SUMMARY_ATTRS = ("effective_aspect_ratio", "orbit_constant", "orbit_class", "max_angle_step")
 
 
 def unit_of(name: str) -> str:

@@ -42,7 +42,9 @@ File attributes (those that change during a run from the commit record, merged i
 (s, summed over resumed runs), `steps`, `accepted_steps`, `rejected_steps`, `created`; with shear also
 `rotation_period` (time of the first full revolution, NaN if none), `n_periods` (whole periods saved),
 `mean_intrinsic_viscosity`, `mean_n1`, `mean_n2` (averages over those periods, NaN without one; 1), and where
-measured `effective_aspect_ratio` (1), `orbit_constant` (1) and `orbit_class`.
+measured `effective_aspect_ratio` (1), `orbit_constant` (1), `orbit_class` and `max_angle_step` (rad: the
+largest angle change between saves; above 0.5 the flip is coarsely sampled and the averages may be off by more
+than 1e-4).
 """
 
 from __future__ import annotations

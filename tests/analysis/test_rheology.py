@@ -262,6 +262,37 @@ def test_average_from_a_later_start_ignores_the_saves_before_it():
     assert b["mean_f"] == pytest.approx(1.5, abs=1e-5)
 
 
+@pytest.mark.parametrize("per_period", [100, 200, 300, 400, 1000])
+def test_the_largest_angle_step_between_saves_tells_a_coarsely_sampled_flip(per_period):
+    """A slender Jeffery body (r_e = 30) flips in a small part of its period, and its stress (∝ sin²2φ) peaks there.
+    Sampled uniformly in time, the period average errs by more than 1e-4 exactly when the largest angle change
+    between saves exceeds `COARSE_ANGLE_STEP` (0.5 rad): 0.56–0.61 rad err by 3–9e-4, 0.44–0.46 rad by ≤ 4e-5 (three
+    phases of the sampling grid each). The run summary then warns and says how much more often to save."""
+    from jaxfiber.analysis._kinematics import COARSE_ANGLE_STEP
+    from jaxfiber.apps._run_result import format_rheology
+
+    re = 30.0
+    w = re / (re**2 + 1)
+    period = 2 * np.pi / w
+
+    def phi(t):
+        return np.unwrap(np.arctan2(-np.sin(w * t) / re, np.cos(w * t)))
+
+    dense = np.linspace(0.0, period, 400_001)[:-1]
+    exact = np.mean(np.sin(2 * phi(dense)) ** 2)  # spectrally accurate (a smooth periodic integrand)
+    for shift in (0.0, 0.3, 0.6):
+        ts = (np.arange(int(1.3 * per_period) + 1) + shift) * period / per_period
+        angle = phi(ts)
+        r = period_summary(ts, angle, {"intrinsic_viscosity": np.sin(2 * angle) ** 2}, t_start=float(ts[0]))
+        step = r["max_angle_step"]
+        np.testing.assert_allclose(step, np.max(np.abs(np.diff(angle))), rtol=1e-14)
+        error = abs(r["mean_intrinsic_viscosity"] / exact - 1)
+        assert (step > COARSE_ANGLE_STEP) == (error > 1e-4), (per_period, shift, step, error)
+        summary = {**r, "mean_n1": 0.0, "mean_n2": 0.0, "shear_rate": 1.0}
+        summary.update(effective_aspect_ratio=re, orbit_constant=np.inf)
+        assert ("sample the flip coarsely" in format_rheology(summary)) == (step > COARSE_ANGLE_STEP)
+
+
 def test_orbit_constant_is_conserved_on_jeffery_orbits():
     """C = tanθ (r_e² sin²φ + cos²φ)^½ / r_e is constant along an analytic Jeffery orbit (1e-12)."""
     re, c = 4.0, 0.7

@@ -66,3 +66,35 @@ def test_no_acceptable_step_returns_the_start():
     new, v, g, found = weak_wolfe_search(lambda x: (jnp.nan, x), theta, value, grad, -grad, 1.0)
     assert not found
     assert np.array_equal(new, theta) and v == value and np.array_equal(g, grad)
+
+
+def test_a_fit_whose_line_search_finds_no_lower_loss_stops_unconverged_and_says_why(monkeypatch):
+    """The stalled search returns the start; the fit's loop must not read the unchanged loss as convergence."""
+    import types
+
+    from jaxfiber.apps import _fit, _fit_objective
+
+    class Cliff(_fit_objective._Lbfgs):  # the loss is finite only at the start: every trial fails
+        def evaluate(self, theta):
+            value, grad = _quartic(theta)
+            return jnp.where(jnp.all(theta == self.origin), value, jnp.nan), grad
+
+    def make(optimizer, problem, matrix, offset, lr, theta):
+        stepper = Cliff(problem, matrix, offset, lr)
+        stepper.origin = theta
+        stepper.start(theta)
+        return stepper
+
+    monkeypatch.setattr(_fit, "make_stepper", make)
+    setup = types.SimpleNamespace(
+        names=("bend_stiffness",),
+        objective=types.SimpleNamespace(y0=types.SimpleNamespace(positions=jnp.zeros((3, 3)))),
+        initial={"bend_stiffness": 2.0},
+        matrix=None,
+        offset=None,
+    )
+    bar = types.SimpleNamespace(update=lambda *args: None)
+    history = _fit._iterate(setup, "lbfgs", None, 20, 1e-10, bar, 0.0)
+    assert not history.converged
+    assert "line search found no lower loss" in history.status and "iterate 0" in history.status
+    assert len(history.losses) == 1  # the start, kept as the result
