@@ -358,7 +358,7 @@ def _plot(records, path):
         ax.set_title(level)
         ax.set_xlabel("E* = E/(ηγ̇)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="best", framealpha=0.6)
     axes[0][0].set_ylabel("wall time per run (s, compile apart)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
