@@ -161,15 +161,11 @@ def trajectory_rheology(model, ts, states, *, shear_rate=None, t_start=None, bat
     q = intrinsic_quantities(s, model.viscosity, gamma, n, model.bead_radius)
     ts = np.asarray(ts, float)
     angle = np.asarray(rotation_angle(x)) if n > 1 else np.zeros_like(ts)
-    t0 = float(ts[0]) if t_start is None else float(t_start)
-    period = rotation_period(ts, angle, t_start=t0) if n > 1 else float("nan")
-    out = {"ts": ts, "stresslet": np.asarray(s), "angle": angle, "period": period}
+    out = {"ts": ts, "stresslet": np.asarray(s), "angle": angle}
     out.update({k: np.asarray(v) for k, v in q.items()})
-    m = np.floor((ts[-1] - t0) / period * (1 + 1e-12)) if np.isfinite(period) else 0.0
-    out["n_periods"] = int(m)
-    for k in ("intrinsic_viscosity", "n1", "n2"):
-        out["mean_" + k] = period_average_from(ts, out[k], t0, period) if m >= 1 else float("nan")
-    out["max_angle_step"] = max_angle_step(ts, angle, t0)
+    # one bead has no end-to-end vector: its angle is 0, so it has no period and no averages (NaN)
+    series = {k: out[k] for k in ("intrinsic_viscosity", "n1", "n2")}
+    out.update(period_summary(ts, angle, series, t_start=t_start))
     return out
 
 
