@@ -21,6 +21,8 @@ Usage::
     python benchmarks/bench_stiff.py --n 100 --levels ft --no-reference   # 14–29 min per E* ≥ 1e4 on one core
     python benchmarks/bench_stiff.py --n 100 --levels ft --stiffness 1e7 --reference-only --reference-rtol 1e-8
                                                      # 24–52 min per E* ≥ 1e5 on one core; then --errors joins them
+    python benchmarks/bench_stiff.py --n 100 --levels ft --stiffness 1e3 --reference-only --reference-rtol 1e-8 \
+        --reference-solver tsit5                     # E* = 1e3: an explicit reference (~25k steps, minutes)
     python benchmarks/bench_stiff.py --plot-only      # the PNG from all recorded runs (several processes' records)
     python benchmarks/bench_stiff.py --quick         # N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference
     python benchmarks/bench_stiff.py --n 10 --levels free_drain --stiffness 1e3 1e4 1e5 1e6 1e7
@@ -103,6 +105,12 @@ def main(argv=None) -> int:
         "--reference-rtol", type=float, default=1e-9, help="rtol of the tight reference (its atol is rtol/100)"
     )
     p.add_argument(
+        "--reference-solver",
+        choices=("stiff", "tsit5"),
+        default="stiff",
+        help="solver of the tight reference (tsit5: an independent method, cheaper where E* is low, ~10³)",
+    )
+    p.add_argument(
         "--no-reference",
         action="store_true",
         help="skip the tight reference (then only the rigid-body limit is compared; N = 100 needs this on 2 cores)",
@@ -143,7 +151,9 @@ def main(argv=None) -> int:
                 explicit_steps = relaxation_rate(model) * period / 3.3
                 ref = None
                 if not (a.quick or a.no_reference):
-                    ref_sol, ref_wall, _, _ = _run(model, y0, ts, "stiff", a.reference_rtol, a.reference_rtol / 100)
+                    ref_sol, ref_wall, _, _ = _run(
+                        model, y0, ts, a.reference_solver, a.reference_rtol, a.reference_rtol / 100
+                    )
                     ref = _observables(model, ts, ref_sol)
                     if a.reference_only:
                         rec = dict(
@@ -153,6 +163,7 @@ def main(argv=None) -> int:
                             stiffness=e,
                             saves=a.saves,
                             reference_rtol=a.reference_rtol,
+                            reference_solver=a.reference_solver,
                             ok=bool(ref_sol.result == dfx.RESULTS.successful),
                             steps=int(ref_sol.num_steps),
                             rejected=int(ref_sol.num_rejected_steps),
@@ -194,6 +205,7 @@ def main(argv=None) -> int:
                     )
                     if ref is not None:
                         rec["reference_rtol"] = a.reference_rtol
+                        rec["reference_solver"] = a.reference_solver
                         rec["period_error"] = abs(obs[0] - ref[0]) / abs(ref[0])
                         rec["viscosity_error"] = abs(obs[1] - ref[1]) / abs(ref[1])
                     # the rigid-body limit (quadrature over the orbit of the straight chain, `rigid_orbit`): the
@@ -244,7 +256,8 @@ def _joined_errors(records):
             ve = abs(r["intrinsic_viscosity"] - ref["intrinsic_viscosity"]) / abs(ref["intrinsic_viscosity"])
             print(
                 f"N={r['n_beads']:3d} {r['level']:10s} E*={r['stiffness']:.0e} {r['solver']:5s} "
-                f"({r.get('git_sha', '?')[:7]} vs reference rtol {ref['reference_rtol']:g} "
+                f"({r.get('git_sha', '?')[:7]} vs {ref.get('reference_solver', 'stiff')} reference rtol "
+                f"{ref['reference_rtol']:g} "
                 f"{ref.get('git_sha', '?')[:7]}):"
                 f" period err {pe:.1e} [η] err {ve:.1e}"
             )
