@@ -100,6 +100,9 @@ def main(argv=None) -> int:
     p.add_argument("--levels", nargs="+", default=["free_drain", "ft", "fts"])
     p.add_argument("--stiffness", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7])
     p.add_argument("--saves", type=int, default=260, help="saved states over the 1.3 periods (after t = 0)")
+    p.add_argument(
+        "--solvers", nargs="+", choices=("tsit5", "stiff"), default=["tsit5", "stiff"], help="solvers to time"
+    )
     p.add_argument("--explicit-budget", type=float, default=3e4, help="most estimated tsit5 steps to attempt")
     p.add_argument(
         "--reference-rtol", type=float, default=1e-9, help="rtol of the tight reference (its atol is rtol/100)"
@@ -177,7 +180,7 @@ def main(argv=None) -> int:
                         if env is not None:
                             append_jsonl(RESULTS, [{**rec, **env}])
                         continue
-                for solver in ("tsit5", "stiff"):
+                for solver in a.solvers:
                     if solver == "tsit5" and explicit_steps > a.explicit_budget:
                         print(f"N={n:3d} {level:10s} E*={e:.0e} tsit5 skipped (~{explicit_steps:.0f} steps)")
                         continue
