@@ -20,9 +20,9 @@ Usage::
     python benchmarks/bench_stiff.py                 # N = 10, 20, 30 at free drain, FT, FTS; E* = 1e3 … 1e7 (hours)
     python benchmarks/bench_stiff.py --n 100 --levels ft --no-reference   # 14–29 min per E* ≥ 1e4 on one core
     python benchmarks/bench_stiff.py --n 100 --levels ft --stiffness 1e7 --reference-only --reference-rtol 1e-8
-                                                     # 24–52 min per E* ≥ 1e5 on one core; then --errors joins them
+                                                     # 24–52 min per E* ≥ 1e5, ~2 h at 1e4, on one core; --errors joins
     python benchmarks/bench_stiff.py --n 100 --levels ft --stiffness 1e3 --reference-only --reference-rtol 1e-8 \
-        --reference-solver tsit5                     # E* = 1e3: an explicit reference (~25k steps, minutes)
+        --reference-solver tsit5                     # E* = 1e3: an explicit reference (37,502 steps, 19 min)
     python benchmarks/bench_stiff.py --plot-only      # the PNG from all recorded runs (several processes' records)
     python benchmarks/bench_stiff.py --quick         # N = 6, free drain, E* = 1e3, 1e5, 1e7, no tight reference
     python benchmarks/bench_stiff.py --n 10 --levels free_drain --stiffness 1e3 1e4 1e5 1e6 1e7
