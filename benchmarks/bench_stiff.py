@@ -245,15 +245,33 @@ def main(argv=None) -> int:
     return 0
 
 
+def _scatter_floors():
+    """`{(N, level, E*, saves): (largest recorded relative ⟨[η]⟩ spread, its ε)}` from `sensitivity.py`'s records:
+    how far an ε (length a) change of the start moves ⟨[η]⟩, below which an error against a reference means
+    nothing."""
+    import json
+
+    path = RESULTS.with_name("sensitivity.jsonl")
+    floors = {}
+    for line in path.read_text().splitlines() if path.exists() else []:
+        r = json.loads(line)
+        key = (r["n_beads"], r["level"], r["stiffness"], r["saves"])
+        floors[key] = max(floors.get(key, (0.0, 0.0)), (r["spread_intrinsic_viscosity"], r["eps"]))
+    return floors
+
+
 def _joined_errors(records):
     """Errors of every recorded run that has none (`--no-reference`) against the newest recorded reference of the
-    same N, level, E* and saves (`--reference-only`; the same code is assumed: compare the records' `git_sha`)."""
+    same N, level, E* and saves (`--reference-only`; the same code is assumed: compare the records' `git_sha`),
+    with the reproducibility floor of ⟨[η]⟩ where `sensitivity.py` measured one for the case."""
+    floors = _scatter_floors()
     refs = {}
     for r in records:
         if r.get("kind") == "reference" and r.get("ok"):
             refs[(r["n_beads"], r["level"], r["stiffness"], r["saves"])] = r
     for r in records:
-        ref = refs.get((r["n_beads"], r["level"], r["stiffness"], r.get("saves")))
+        key = (r["n_beads"], r["level"], r["stiffness"], r.get("saves"))
+        ref = refs.get(key)
         if r.get("kind") is None and r.get("ok") and ref is not None:
             pe = abs(r["period"] - ref["period"]) / abs(ref["period"])
             ve = abs(r["intrinsic_viscosity"] - ref["intrinsic_viscosity"]) / abs(ref["intrinsic_viscosity"])
@@ -263,6 +281,7 @@ def _joined_errors(records):
                 f"{ref['reference_rtol']:g} "
                 f"{ref.get('git_sha', '?')[:7]}):"
                 f" period err {pe:.1e} [η] err {ve:.1e}"
+                + (f" (an {f[1]:g} a change of the start moves [η] by {f[0]:.1e})" if (f := floors.get(key)) else "")
             )
 
 
