@@ -26,6 +26,12 @@ Usage::
     python benchmarks/bench_rhs.py                 # N = 10 … 1000, three levels, single + configured (~15 min)
     python benchmarks/bench_rhs.py --quick         # N = 10, 160; vector field and floor, single-threaded (< 60 s)
     python benchmarks/bench_rhs.py --levels fts --n 40 160 400 --threads single
+    python benchmarks/bench_rhs.py --threads single --memory default retained shared --rounds 2 --parts floor
+
+Memory: each child keeps freed memory in the process (`--memory retained`, the default: `jf._cpu.retain_freed_memory`
+before the first computation, as `jf.configure_cpu()` and the CLI do), also shares one malloc arena among threads
+(`shared`: `shared_arena=True`, opt-in for long chains) or leaves glibc's malloc as it is (`default`); several modes
+are alternated `--rounds` times and the least of each is reported.
 """
 
 from __future__ import annotations
@@ -143,15 +149,31 @@ def run_case(level, n, repeats, parts, env, log):
     return records
 
 
+def _mode(threads, memory, args):
+    """The summary's column label: the threading, and the memory mode where both are compared."""
+    return f"{threads}, {memory}" if len(set(args.memory)) > 1 else threads
+
+
 def child(args) -> int:
+    # before the first computation: the shared malloc arena applies only to threads that have not allocated yet
+    mode = args.memory[0]  # a child runs one mode
+    retain, shared = mode in ("retained", "shared"), mode == "shared"
     if args.threads == "configured":
-        jf.configure_cpu()
+        memory = jf.configure_cpu(retain_memory=retain, shared_arena=shared)["memory"]
+    else:
+        memory = jf._cpu.retain_freed_memory(shared_arena=shared) if retain else None
+    if memory is not None and (memory["skipped"] or memory["late"]):
+        print(f"  memory not retained as asked: {memory}", flush=True)
     env = _timing.environment()
     env.update(
-        quick=bool(args.quick), threads=args.threads, openblas_num_threads=os.environ.get("OPENBLAS_NUM_THREADS", "")
+        quick=bool(args.quick),
+        threads=args.threads,
+        memory=mode,
+        openblas_num_threads=os.environ.get("OPENBLAS_NUM_THREADS", ""),
     )
     print(
-        f"bench_rhs [{args.threads} threading]: {env['device_kind']}, jax {env['jax_version']}, float64, "
+        f"bench_rhs [{args.threads} threading, {mode} memory]: {env['device_kind']}, "
+        f"jax {env['jax_version']}, float64, "
         f"{env['nproc']} CPU(s), load {env['loadavg_1m_at_start']}, XLA_FLAGS={env['xla_flags']!r}",
         flush=True,
     )
@@ -192,6 +214,16 @@ def main(argv=None) -> int:
         help="single: the two variables set; configured: none set, `jf.configure_cpu()` called (what the README and "
         "notebooks do); default: neither; both = single + configured; all = the three (default: both; quick: single)",
     )
+    p.add_argument(
+        "--memory",
+        nargs="+",
+        choices=("retained", "default", "shared"),
+        default=["retained"],
+        help="retained: freed memory kept in the process (`jf._cpu.retain_freed_memory`, what `configure_cpu()` "
+        "and the CLI do; the default); shared: also one malloc arena (`shared_arena=True`); default: glibc's malloc "
+        "as it is. Several: alternated, `--rounds` times",
+    )
+    p.add_argument("--rounds", type=int, default=1, help="alternations of the --memory modes (default 1)")
     p.add_argument("--output", type=Path, default=RESULTS)
     p.add_argument("--no-write", action="store_true")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -208,12 +240,15 @@ def main(argv=None) -> int:
         args.threads, [args.threads]
     )
     summary = {}
-    for threads in runs:
+    memories = list(dict.fromkeys(args.memory))
+    jobs = [(t, m) for _ in range(args.rounds) for t in runs for m in memories]
+    for threads, memory in jobs:
         env = dict(os.environ)
         if threads in ("configured", "default"):
             for key in SINGLE:
                 env.pop(key, None)
-        cmd = [sys.executable, __file__, "--child", f"--threads={threads}", "--levels", *args.levels, "--n"]
+        cmd = [sys.executable, __file__, "--child", f"--threads={threads}", f"--memory={memory}"]
+        cmd += ["--levels", *args.levels, "--n"]
         cmd += [str(n) for n in args.n] + ["--repeats", str(args.repeats), "--output", str(args.output)]
         cmd += ["--parts", *(args.parts or ["none"])] + (["--no-write"] if args.no_write else [])
         cmd += ["--quick"] if args.quick else []
@@ -221,7 +256,9 @@ def main(argv=None) -> int:
         for line in proc.stdout:
             if line.startswith("RECORD "):
                 rec = json.loads(line[7:])
-                summary[(rec["level"], rec["n_beads"], rec["what"], threads)] = rec
+                key = (rec["level"], rec["n_beads"], rec["what"], _mode(threads, memory, args))
+                if key not in summary or rec["min_s"] < summary[key]["min_s"]:  # the least over the rounds
+                    summary[key] = rec
             else:
                 print(line, end="", flush=True)
         if proc.wait() != 0:
@@ -239,7 +276,8 @@ def main(argv=None) -> int:
                         row[f"ratio/{threads}"] = f"{rec['ratio_to_floor_min']:.2f}"
             rows.append(row)
     columns = [("level", "level"), ("n", "N"), ("path", "path")]
-    for threads in runs:
+    modes = [_mode(t, m, args) for t in runs for m in memories]
+    for threads in modes:
         columns += [(f"vector_field/{threads}", f"vf ({threads})"), (f"floor/{threads}", f"floor ({threads})")]
         columns += [(f"ratio/{threads}", f"vf÷floor ({threads})")]
         if "step" in args.parts:

@@ -8,8 +8,9 @@
     jaxfiber sweep SCENE --vary KEY=V1,V2,... [--vary ...] [-o SWEEP.h5] ...
 
 This entry point is the one place outside tests and notebooks that changes JAX's configuration: it
-enables float64, which simulations need (see the package docstring), and runs CPU kernels single-threaded
-unless `XLA_FLAGS` / `OPENBLAS_NUM_THREADS` are set (`prefer_single_threaded_cpu`). Exit statuses are those of
+enables float64, which simulations need (see the package docstring), runs CPU kernels single-threaded
+unless `XLA_FLAGS` / `OPENBLAS_NUM_THREADS` are set (`prefer_single_threaded_cpu`), and keeps freed memory in the
+process (`retain_freed_memory`). Exit statuses are those of
 `_codes`: errors print one line and exit with 2, a failed simulation exits with 1, Ctrl-C with 130 (`jaxfiber run`
 then prints the command that resumes it).
 """
@@ -49,9 +50,13 @@ def prefer_single_threaded_cpu() -> None:
 
 
 def configure_jax() -> None:
-    """Single-threaded CPU kernels (`prefer_single_threaded_cpu`) and float64, which simulations need; the library
+    """Single-threaded CPU kernels (`prefer_single_threaded_cpu`), freed memory kept for the next call
+    (`jaxfiber.retain_freed_memory`, before the first computation) and float64, which simulations need; the library
     itself never does this."""
     prefer_single_threaded_cpu()
+    from .._cpu import retain_freed_memory
+
+    retain_freed_memory()
     import jax
 
     jax.config.update("jax_enable_x64", True)
