@@ -12,14 +12,14 @@ process-wide state, also for NumPy and SciPy); the command line, the notebooks a
 It also keeps freed memory in the process (`retain_freed_memory`). XLA's CPU programs allocate their buffers on
 every call and free them at the end; glibc's malloc hands large freed blocks back to the kernel (those above its
 mmap threshold, and free memory at the top of a heap beyond its trim threshold), so the next call page-faults and
-zero-fills them again. For a dense FTS vector field at N = 160 (buffers of ~10 MB) that was 40 % of its time:
-55 ms against 32 ms with the thresholds raised, at no cost at N = 10 … 80 (single-threaded, one process each,
-`benchmarks/README.md`, "Freed memory"). Blocks over 64 MB that XLA's worker threads allocate still go back (a
-thread's own arena cannot hold them); sharing the main arena among all threads (`shared_arena=True`) keeps those
-too, which made the FTS vector field at N = 240 and 400 and the FT one at N = 400 1.5–2× faster, but short
-chains measured 0–30 % slower at N = 10 and up to 2× at N = 40 with it (the threads then contend for one arena),
-so it is opt-in, for long chains. The shared arena
-reaches only threads that have not allocated yet: set it before the first JAX computation.
+zero-fills them again. For a dense FTS vector field at N = 160 (buffers of ~10 MB) that was 40 % of its time: 55 ms
+against 32 ms with the thresholds raised, at no cost at N = 10 … 80 (single-threaded, one process each,
+`benchmarks/README.md`, "Freed memory"). Larger blocks that XLA's worker threads allocate still go back (our
+reading: a thread's own arena grows in heaps of at most 64 MB); sharing the main arena among all threads
+(`shared_arena=True`) keeps those too, which made the FTS vector field at N = 240 and 400 and the FT one at N = 400
+1.5–2× faster, but short chains measured 0–30 % slower at N = 10 and up to 2× at N = 40 with it (the threads then
+contend for one arena), so it is opt-in, for long chains. The shared arena reaches only threads that have not
+allocated yet: set it before the first JAX computation.
 """
 
 from __future__ import annotations
