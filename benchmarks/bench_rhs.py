@@ -162,7 +162,7 @@ def child(args) -> int:
         memory = jf.configure_cpu(retain_memory=retain, shared_arena=shared)["memory"]
     else:
         memory = jf._cpu.retain_freed_memory(shared_arena=shared) if retain else None
-    if memory is not None and (memory["skipped"] or memory["late"]):
+    if memory is not None and (memory["skipped"] or (shared and memory["late"])):
         print(f"  memory not retained as asked: {memory}", flush=True)
     env = _timing.environment()
     env.update(

@@ -51,7 +51,7 @@ def prefer_single_threaded_cpu() -> None:
 
 def configure_jax() -> None:
     """Single-threaded CPU kernels (`prefer_single_threaded_cpu`), freed memory kept for the next call
-    (`jaxfiber.retain_freed_memory`, before the first computation) and float64, which simulations need; the library
+    (`jaxfiber._cpu.retain_freed_memory`, before the first computation) and float64, which simulations need; the library
     itself never does this."""
     prefer_single_threaded_cpu()
     from .._cpu import retain_freed_memory
