@@ -281,7 +281,7 @@ def _joined_errors(records):
                 f"{ref['reference_rtol']:g} "
                 f"{ref.get('git_sha', '?')[:7]}):"
                 f" period err {pe:.1e} [η] err {ve:.1e}"
-                + (f" (an {f[1]:g} a change of the start moves [η] by {f[0]:.1e})" if (f := floors.get(key)) else "")
+                + (f" (moving the start by {f[1]:g} a moves [η] by {f[0]:.1e})" if (f := floors.get(key)) else "")
             )
 
 
