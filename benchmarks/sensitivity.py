@@ -20,9 +20,6 @@ reports:
   1e3 ε and 1e-2 a (the exponential stage), with the number of saves the fit used. σ > 0 with a spread ≫ 1e-4
   says that the ⟨[η]⟩ target of `bench_stiff.py` cannot be met or missed there.
 
-Steps are not pinned to the saves; with `--pinned` the runs are tsit5 with every save a step end
-(`diffrax.PIDController(step_ts=…)`), so that the dense output plays no part.
-
 Usage::
 
     python benchmarks/sensitivity.py --n 30 50 --levels ft --stiffness 1e3     # ~8 min on one core
@@ -42,7 +39,6 @@ import sys
 import time
 from pathlib import Path
 
-import diffrax as dfx
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -56,8 +52,6 @@ from jaxfiber import analysis  # noqa: E402
 from jaxfiber.apps.study._chain import flexible_model, perturbed_initial_state  # noqa: E402
 from jaxfiber.apps.study._common import rigid_orbit  # noqa: E402
 from jaxfiber.integrate import simulate  # noqa: E402
-from jaxfiber.integrate._simulate import _solve as _pinned_solve  # noqa: E402
-from jaxfiber.integrate._solvers import as_adjoint  # noqa: E402
 
 RESULTS = REPO_ROOT / "benchmarks" / "results" / "sensitivity.jsonl"
 
@@ -72,17 +66,10 @@ def moved(y0, eps, member=1):
     return type(y0)(positions=y0.positions + eps * pattern, orientations=y0.orientations)
 
 
-def _solve(model, y0, ts, solver, rtol, pinned):
-    """`(solution, wall s)`. `pinned`: tsit5 with every save a step end (`_simulate._solve` with diffrax's
-    `PIDController(step_ts=…)`; `simulate` itself does not pin)."""
+def _solve(model, y0, ts, solver, rtol):
+    """`(solution, wall s)`."""
     t0 = time.perf_counter()
-    if pinned:
-        times = jnp.asarray(ts)
-        controller = dfx.PIDController(rtol=rtol, atol=rtol / 100, step_ts=times)
-        adjoint = as_adjoint("recursive_checkpoint")
-        sol = _pinned_solve(model, y0, times[0], times[-1], None, times, dfx.Tsit5(), controller, 5_000_000, adjoint)
-    else:
-        sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=rtol / 100, max_steps=5_000_000)
+    sol = simulate(model, y0, ts, solver=solver, rtol=rtol, atol=rtol / 100, max_steps=5_000_000)
     jax.block_until_ready(sol.ys)
     return sol, time.perf_counter() - t0
 
@@ -97,7 +84,7 @@ def growth_rate(ts, separation, eps, ceiling=1e-2):
     return float(np.polyfit(ts[sel], np.log(separation[sel]), 1)[0]), int(sel.sum())
 
 
-def case(n, level, stiffness, *, eps, rtol, saves, solver, pinned, members=3):
+def case(n, level, stiffness, *, eps, rtol, saves, solver, members=3):
     """One (N, level, E*): `members` runs (the start as it is, then moved by ε, each its own pattern) and what they
     say (a record). The separation and the growth rate compare member 1 with member 0."""
     period = rigid_orbit(n, level)[0]
@@ -106,7 +93,7 @@ def case(n, level, stiffness, *, eps, rtol, saves, solver, pinned, members=3):
     model, _ = flexible_model(rest, level, stiffness)
     runs = []
     for member in range(members):
-        sol, wall = _solve(model, moved(y0, eps, member), ts, solver, rtol, pinned)
+        sol, wall = _solve(model, moved(y0, eps, member), ts, solver, rtol)
         if not bool(np.all(np.isfinite(np.asarray(sol.ys.positions)))):
             raise RuntimeError(f"N={n} {level} E*={stiffness:g}: run {member} did not finish ({sol.result})")
         r = analysis.trajectory_rheology(model, ts, sol.ys, t_start=float(ts[1]))
@@ -133,7 +120,6 @@ def case(n, level, stiffness, *, eps, rtol, saves, solver, pinned, members=3):
         eps=eps,
         rtol=rtol,
         solver=solver,
-        pinned=pinned,
         saves=saves,
         members=members,
         mean_intrinsic_viscosity=means.tolist(),
@@ -186,7 +172,6 @@ def main(argv=None) -> int:
     p.add_argument("--members", type=int, default=3, help="runs per case: the start, then moved starts (≥ 2)")
     p.add_argument("--saves", type=int, default=260, help="saved states over the 1.3 periods (after t = 0)")
     p.add_argument("--solver", default="auto", help="a registered solver name (default: auto)")
-    p.add_argument("--pinned", action="store_true", help="tsit5 with every save a step end (--solver ignored)")
     p.add_argument("--no-write", action="store_true", help="print only")
     p.add_argument("--plot", action="store_true", help="draw the separations of this run's cases")
     p.add_argument("--plot-only", action="store_true", help="draw the separations of every recorded case")
@@ -209,7 +194,7 @@ def main(argv=None) -> int:
     for level in a.levels:
         for n in a.n:
             for e in a.stiffness:
-                kw = dict(eps=a.eps, rtol=a.rtol, saves=a.saves, solver=a.solver, pinned=a.pinned, members=a.members)
+                kw = dict(eps=a.eps, rtol=a.rtol, saves=a.saves, solver=a.solver, members=a.members)
                 r = case(n, level, e, **kw)
                 records.append(r)
                 print(

@@ -42,10 +42,10 @@ def prefer_single_threaded_cpu() -> None:
     unless the user chose (`XLA_FLAGS`, `OPENBLAS_NUM_THREADS` set). Measured on a shared 2-core machine
     (benchmarks/README.md, "Threads"): with default threading small FTS solves and whole runs stalled 10–100×
     under load; single-threaded they did not. Acts only before the first JAX computation of the process."""
-    import jax._src.xla_bridge as xb
+    from .._cpu import _jax_backend_started
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    if "XLA_FLAGS" not in os.environ and not xb.backends_are_initialized():
+    if "XLA_FLAGS" not in os.environ and not _jax_backend_started():
         os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
 
 
